@@ -1,0 +1,62 @@
+"""cyberfree: algorithmic design of embodied intelligence for robots without a processor.
+
+A reproduction and extension of Pervan & Murphey, "Algorithmic Design for Embodied
+Intelligence in Synthetic Cells" (IEEE T-ASE 2020). The layers, bottom up:
+
+- :mod:`~cyberfree.scenario` — the environment as validated data (``load_scenario``);
+- :mod:`~cyberfree.sensors` — chemical comparators, their regions;
+- :mod:`~cyberfree.policies`, :mod:`~cyberfree.controllers` — what the cell does; ideal MPC;
+- :mod:`~cyberfree.simulate` — compiled batched rollouts (``rollout``);
+- :mod:`~cyberfree.metrics` — graph entropy, K-L divergence, ``evaluate``;
+- :mod:`~cyberfree.figures`, :mod:`~cyberfree.reproduce` — pictures and the paper pipeline.
+"""
+
+from .api import controller_policy, evaluate_controller, simulate_one
+from .controllers import MPC, ContinuousMPC, mode_insertion_gradient
+from .metrics import (
+    Evaluation,
+    GraphEntropy,
+    Reference,
+    evaluate,
+    graph_entropy,
+    ideal_reference,
+    kl_divergence,
+    transition_entropy,
+)
+from .policies import (
+    ContinuousRegionPolicy,
+    FixedMode,
+    Plan,
+    Policy,
+    RasterPolicy,
+    RegionOverride,
+    RegionPolicy,
+    load_policy,
+)
+from .scenario import Scenario, ScenarioError, load_scenario, paper_scenario
+from .sensors import (
+    Comparator,
+    RegionMap,
+    SensorError,
+    comparator_library,
+    count_regions,
+    distinct_comparators,
+    equivalence_classes,
+    parse_sensors,
+    region_codes,
+    region_map,
+)
+from .simulate import RolloutResult, initial_conditions, rollout
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "MPC", "Comparator", "ContinuousMPC", "ContinuousRegionPolicy", "Evaluation", "FixedMode",
+    "GraphEntropy", "Plan", "Policy", "RasterPolicy", "Reference", "RegionMap",
+    "RegionOverride", "RegionPolicy", "RolloutResult", "Scenario", "ScenarioError",
+    "SensorError", "comparator_library", "controller_policy", "count_regions",
+    "distinct_comparators", "equivalence_classes", "evaluate", "evaluate_controller",
+    "graph_entropy", "ideal_reference", "initial_conditions", "kl_divergence", "load_policy",
+    "load_scenario", "mode_insertion_gradient", "paper_scenario", "parse_sensors",
+    "region_codes", "region_map", "rollout", "simulate_one", "transition_entropy",
+]

@@ -1,0 +1,136 @@
+"""Command line: parse, validate, call the library, print. No logic of its own."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ..scenario import load_scenario
+from ._common import InputError, dump, scenario_option, user_errors
+
+CONTROLLERS = ("zero", "mpc", "mpc-continuous")
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="cyberfree")
+def main() -> None:
+    """cyberfree: algorithmic design of embodied intelligence (Pervan & Murphey 2020)."""
+
+
+def _parse_start(text: str) -> np.ndarray:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise InputError(f"--start must be X,Y[,VX,VY] numbers; got {text!r}") from None
+    if len(values) not in (2, 4) or not np.all(np.isfinite(values)):
+        raise InputError(f"--start must be 2 or 4 finite numbers X,Y[,VX,VY]; got {text!r}")
+    return np.array(values + [0.0, 0.0] if len(values) == 2 else values)
+
+
+@main.command()
+@click.option("--start", required=True, help="Initial state X,Y[,VX,VY].")
+@click.option("--mode", type=int, default=None, help="Hold this mode (0 = no actuation).")
+@click.option("--controller", type=click.Choice(["mpc", "mpc-mig", "mpc-continuous"]),
+              default=None, help="Use an ideal controller instead of a fixed mode.")
+@click.option("--steps", type=int, default=None, help="Steps to simulate (default tf/dt).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+@scenario_option
+@user_errors
+def simulate(start, mode, controller, steps, as_json, scenario) -> None:
+    """Simulate one trajectory and print it."""
+    from ..api import simulate_one
+
+    scn = load_scenario(scenario)
+    if (mode is None) == (controller is None):
+        raise InputError("give exactly one of --mode N or --controller NAME")
+    if mode is not None and not 0 <= mode <= scn.n_sources:
+        raise InputError(f"--mode must be in 0..{scn.n_sources}; got {mode}")
+    if steps is not None and steps <= 0:
+        raise InputError(f"--steps must be a positive count; got {steps}")
+    traj = simulate_one(scn, _parse_start(start), mode=mode, controller=controller, steps=steps)
+    if as_json:
+        dump(traj)
+        return
+    click.echo(f"{'step':>5} {'x':>9} {'y':>9} {'vx':>8} {'vy':>8} mode")
+    modes = traj["modes"] + [None]
+    for k, ((x, y), (vx, vy), m) in enumerate(zip(traj["positions"], traj["velocities"], modes,
+                                                   strict=True)):
+        click.echo(f"{k:5d} {x:9.4f} {y:9.4f} {vx:8.4f} {vy:8.4f} {'' if m is None else m}")
+    click.echo(f"cost J = {traj['cost']:.6g}")
+
+
+@main.command()
+@click.option("--controller", type=click.Choice(CONTROLLERS), required=True)
+@click.option("--n", "n", type=int, default=None, help="Rollouts (default: scenario n_eval).")
+@click.option("--seed", type=int, default=None, help="Seed of the starts (default: scenario).")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write evaluation.json and figures into this directory.")
+@scenario_option
+@user_errors
+def evaluate(controller, n, seed, as_json, out, scenario) -> None:
+    """Evaluate a controller over seeded Monte-Carlo rollouts (SPEC §8)."""
+    from ..api import evaluate_controller
+
+    scn = load_scenario(scenario)
+    if n is not None and n <= 0:
+        raise InputError(f"--n must be a positive count; got {n}")
+    if seed is not None and seed < 0:
+        raise InputError(f"--seed must be >= 0; got {seed}")
+    summary = evaluate_controller(scn, controller, n=n, seed=seed, out=out)
+    if as_json:
+        dump(summary)
+    else:
+        for key, value in summary.items():
+            click.echo(f"{key:>20}: {value}")
+
+
+@main.command()
+@click.option("--n", "n", type=int, default=1_000_000, show_default=True,
+              help="Trajectories of the throughput workload.")
+@click.option("--repeats", type=int, default=3, show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+@user_errors
+def bench(n, repeats, as_json) -> None:
+    """Rollout throughput: trajectory-steps per second of the compiled kernel."""
+    from ..bench import run_bench
+
+    if n <= 0 or repeats <= 0:
+        raise InputError("--n and --repeats must be positive counts")
+    res = run_bench(n=n, repeats=repeats)
+    if as_json:
+        dump(res.to_dict())
+    else:
+        click.echo(f"{res.rollout_steps_per_s / 1e6:.1f} M trajectory-steps/s on "
+                   f"{res.threads} threads ({n} x {res.steps} in {res.best_seconds:.3f} s); "
+                   f"1000 discrete-MPC rollouts: {res.mpc_1000_seconds:.3f} s")
+
+
+@main.command()
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Output directory (created; reused only if it holds a reproduction).")
+@click.option("--seed", type=int, default=None, help="Offset added to every scenario seed.")
+@click.option("--quick", is_flag=True, help="Reduced sizes for a smoke test.")
+@scenario_option
+@user_errors
+def reproduce(out, seed, quick, scenario) -> None:
+    """Recompute the paper's results into DIR: figures, metrics.json, report.html."""
+    from ..reproduce import OutputDirError, run_reproduction
+
+    scn = load_scenario(scenario)
+    try:
+        result = run_reproduction(scn, out, seed=seed, quick=quick, echo=click.echo)
+    except OutputDirError as err:
+        raise InputError(str(err)) from None
+    click.echo(f"report: {result.report}")
+
+
+@main.group()
+def design() -> None:
+    """Synthesise designs: actuation first, projection onto sensors, sensing first."""
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

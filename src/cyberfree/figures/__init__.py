@@ -1,0 +1,21 @@
+"""Pictures from result objects (never simulates). Every plot takes an ``ax`` (or makes a
+figure), draws, and returns the figure; colours of modes are the same everywhere.
+"""
+
+from .common import (
+    MODE_COLORS,
+    mode_cmap,
+    plot_fsm,
+    plot_policy_map,
+    plot_trajectories,
+    save_figure,
+)
+
+__all__ = [
+    "MODE_COLORS",
+    "mode_cmap",
+    "plot_fsm",
+    "plot_policy_map",
+    "plot_trajectories",
+    "save_figure",
+]

@@ -1,0 +1,138 @@
+"""Shared drawing: mode colours, policy maps, FSM graphs, Monte-Carlo trajectories.
+
+Pattern for every plot here: take result data and an optional ``ax``; draw; label; return
+the ``Figure``. Nothing simulates. Saving goes through :func:`save_figure` (atomic).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import networkx as nx  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
+
+from ..io import atomic_path  # noqa: E402
+from ..metrics import fsm_nodes  # noqa: E402
+from ..policies import Policy  # noqa: E402
+from ..scenario import Scenario  # noqa: E402
+
+#: σ0 light grey, σ1..σ6 distinct hues; used by every figure and by the hardware diagrams
+MODE_COLORS: dict[int, str] = {
+    0: "#d9d9d9", 1: "#1f77b4", 2: "#ff7f0e", 3: "#2ca02c",
+    4: "#d62728", 5: "#9467bd", 6: "#8c564b", 7: "#e377c2", 8: "#17becf", 9: "#bcbd22",
+}
+
+
+def mode_cmap(n_modes: int) -> ListedColormap:
+    """Colour map whose integer k is mode k's colour."""
+    return ListedColormap([MODE_COLORS.get(k, "#7f7f7f") for k in range(n_modes)])
+
+
+def _axes(ax):
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(4, 5.5))
+        return fig, ax
+    return ax.figure, ax
+
+
+def _decorate(ax, scn: Scenario, title: str | None, sources: bool = True) -> None:
+    (x0, x1), (y0, y1) = scn.bounds
+    if sources:
+        for k, (sx, sy) in enumerate(scn.source_xy, start=1):
+            ax.plot(sx, sy, "o", ms=9, mfc=MODE_COLORS.get(k, "k"), mec="k", zorder=5)
+            ax.annotate(str(k), (sx, sy), ha="center", va="center", fontsize=6, color="w",
+                        zorder=6)
+    g = scn.goal_state
+    ax.plot(g[0], g[1], "*", ms=12, color="gold", mec="k", zorder=6)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    if title:
+        ax.set_title(title, fontsize=9)
+
+
+def plot_policy_map(scn: Scenario, policy: Policy, ax=None, *, resolution: int = 200,
+                    title: str | None = None):
+    """Row (a) of Fig. 5: the mode applied at every position of the workspace (at rest)."""
+    fig, ax = _axes(ax)
+    (x0, x1), (y0, y1) = scn.bounds
+    ny = int(resolution * (y1 - y0) / (x1 - x0))
+    xs = np.linspace(x0, x1, resolution)
+    ys = np.linspace(y0, y1, ny)
+    grid = np.stack(np.meshgrid(xs, ys, indexing="xy"), axis=-1)
+    modes = policy.actuators(scn, grid)
+    n = scn.n_sources + 1
+    ax.imshow(modes, origin="lower", extent=(x0, x1, y0, y1), cmap=mode_cmap(n),
+              vmin=-0.5, vmax=n - 0.5, interpolation="nearest")
+    _decorate(ax, scn, title)
+    return fig
+
+
+def plot_trajectories(scn: Scenario, states: np.ndarray, ax=None, *, title: str | None = None,
+                      max_lines: int = 1000, color: str = "k", alpha: float = 0.08):
+    """Row (d) of Fig. 5: Monte-Carlo trajectories (positions of ``states`` (n, T, ≥2))."""
+    fig, ax = _axes(ax)
+    pos = np.asarray(states)[:max_lines, :, :2]
+    segs = np.full((pos.shape[0], pos.shape[1] + 1, 2), np.nan)
+    segs[:, :-1] = pos
+    flat = segs.reshape(-1, 2)
+    ax.plot(flat[:, 0], flat[:, 1], "-", color=color, lw=0.4, alpha=alpha)
+    ax.plot(pos[:, -1, 0], pos[:, -1, 1], ".", color="tab:red", ms=1.5, alpha=0.5)
+    _decorate(ax, scn, title)
+    return fig
+
+
+def plot_fsm(scn: Scenario, policy: Policy, states: np.ndarray, ax=None, *,
+             title: str | None = None, max_nodes: int = 400):
+    """Row (b) of Fig. 5: the FSM, nodes at their mean visited position, edges observed."""
+    fig, ax = _axes(ax)
+    pos = np.asarray(states)[:, :, :2]
+    labels, _ = fsm_nodes(policy, scn, pos)
+    modes = policy.actuators(scn, pos)
+    flat_l = labels.ravel()
+    uniq, inv, counts = np.unique(flat_l, return_inverse=True, return_counts=True)
+    keep = np.argsort(-counts)[:max_nodes]
+    g = nx.DiGraph()
+    cx = np.bincount(inv, pos[..., 0].ravel()) / counts
+    cy = np.bincount(inv, pos[..., 1].ravel()) / counts
+    node_mode = np.zeros(len(uniq), np.int64)
+    node_mode[inv] = modes.ravel()
+    for k in keep:
+        g.add_node(int(k))
+    a = inv.reshape(labels.shape)
+    pairs = np.unique(np.stack([a[:, :-1].ravel(), a[:, 1:].ravel()]), axis=1)
+    for u, v in pairs.T:
+        if u != v and u in g and v in g:
+            g.add_edge(int(u), int(v))
+    layout = {k: (cx[k], cy[k]) for k in g.nodes}
+    sizes = 30 + 200 * (counts[list(g.nodes)] / counts.max())
+    nx.draw_networkx_edges(g, layout, ax=ax, width=0.6, alpha=0.5, arrowsize=6,
+                           edge_color="#444444")
+    nx.draw_networkx_nodes(g, layout, ax=ax, node_size=sizes, edgecolors="k", linewidths=0.5,
+                           node_color=[MODE_COLORS.get(int(node_mode[k]), "#7f7f7f")
+                                       for k in g.nodes])
+    _decorate(ax, scn, title, sources=False)
+    ax.set_axis_on()
+    return fig
+
+
+def save_figure(fig, path: str | Path, formats: Sequence[str] = ("png", "svg"),
+                dpi: int = 130) -> list[Path]:
+    """Write ``fig`` as ``path.<fmt>`` for each format, atomically; close it."""
+    base = Path(path)
+    out = []
+    for fmt in formats:
+        target = base.with_suffix(f".{fmt}")
+        with atomic_path(target) as tmp:
+            fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches="tight")
+        out.append(target)
+    plt.close(fig)
+    return out

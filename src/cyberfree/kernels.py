@@ -1,0 +1,394 @@
+"""Compiled inner loops (numba): batched rollouts and mode insertion gradients.
+
+Nothing here knows about Python objects. A policy reaches the kernels as plain arrays with
+an integer tag (see :mod:`cyberfree.simulate`), so one compiled loop serves every policy
+kind. Trajectories advance in lockstep blocks of ``BLOCK`` lanes; ``prange`` runs over a
+fixed number of chunks of blocks, so every result is independent of the thread count.
+
+Conventions (SPEC §2): state ``(x, y, vx, vy)``; an *actuator* is a row ``(x, y, w)`` of
+``acts``: attraction ``w · (sign(x_s − x), sign(y_s − y)) / max(r, ε)²`` towards ``(x, y)``;
+``w = 0`` is σ0 (no actuation). Semi-implicit Euler: ``v ← clip(v + dt·a)``, ``p ← p + dt·v``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+BLOCK = 16  # lanes advanced in lockstep
+N_CHUNKS = 64  # fixed work partition: results never depend on the thread count
+
+# Policy tags (``ipar[I_BASE]``)
+BASE_RASTER = 0  # cell of a raster over the workspace -> actuator
+BASE_REGION = 1  # sensor code -> actuator
+BASE_MPC = 2  # exhaustive MPC over candidate actuators held for the horizon
+BASE_MPC_MIG = 3  # SAC-style: most negative mode insertion gradient against the nominal
+
+# Indices into the integer parameter vector ``ipar``
+I_STEPS, I_H, I_BASE, I_OVERRIDE, I_NHOLD, I_GOALMODE, I_NOMINAL, I_TERMINAL_ADJ = range(8)
+N_IPAR = 8
+# Indices into the float parameter vector ``fpar``
+F_DT, F_EPS, F_VMAX, F_DELTA, F_PENALTY = range(5)
+N_FPAR = 5
+
+
+@njit(cache=True, inline="always")
+def _sign(v):
+    return (v > 0.0) - (v < 0.0)
+
+
+@njit(cache=True, inline="always")
+def _code(x, y, sens, src, eps2):
+    """Sensor code at (x, y): bit k is 1 when source i of comparator k is nearer (SPEC §10)."""
+    code = 0
+    for k in range(sens.shape[0]):
+        i = sens[k, 0]
+        j = sens[k, 1]
+        di = max((x - src[i, 0]) ** 2 + (y - src[i, 1]) ** 2, eps2)
+        dj = max((x - src[j, 0]) ** 2 + (y - src[j, 1]) ** 2, eps2)
+        if di < dj:
+            code |= 1 << k
+    return code
+
+
+@njit(cache=True, inline="always")
+def _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, eps2):
+    """Actuator index of a lookup policy (raster or region), after any region override."""
+    if ipar[I_OVERRIDE] != 0:
+        a = otable[_code(x, y, osens, src, eps2)]
+        if a >= 0:
+            return a
+    if ipar[I_BASE] == BASE_REGION:
+        return table[_code(x, y, sens, src, eps2)]
+    nx = raster.shape[0]
+    ny = raster.shape[1]
+    fx = min(max((x - rbox[0]) * rbox[2], 0.0), nx - 1.0)
+    fy = min(max((y - rbox[1]) * rbox[3], 0.0), ny - 1.0)
+    return raster[int(fx), int(fy)]
+
+
+@njit(cache=True, inline="always")
+def _accel(x, y, acts, a, eps2):
+    dx = acts[a, 0] - x
+    dy = acts[a, 1] - y
+    inv = acts[a, 2] / max(dx * dx + dy * dy, eps2)
+    return inv * _sign(dx), inv * _sign(dy)
+
+
+@njit(cache=True, inline="always")
+def _quad(M, e0, e1, e2, e3):
+    return (e0 * (M[0, 0] * e0 + M[0, 1] * e1 + M[0, 2] * e2 + M[0, 3] * e3)
+            + e1 * (M[1, 0] * e0 + M[1, 1] * e1 + M[1, 2] * e2 + M[1, 3] * e3)
+            + e2 * (M[2, 0] * e0 + M[2, 1] * e1 + M[2, 2] * e2 + M[2, 3] * e3)
+            + e3 * (M[3, 0] * e0 + M[3, 1] * e1 + M[3, 2] * e2 + M[3, 3] * e3))
+
+
+@njit(cache=True, inline="always")
+def _step(x, y, vx, vy, ax, ay, dt, vmax):
+    vx = min(max(vx + dt * ax, -vmax), vmax)
+    vy = min(max(vy + dt * ay, -vmax), vmax)
+    return x + dt * vx, y + dt * vy, vx, vy
+
+
+@njit(cache=True, inline="always")
+def _bin(hist, c, x, y, hbox):
+    gx = hist.shape[1]
+    gy = hist.shape[2]
+    fx = min(max((x - hbox[0]) * hbox[2], 0.0), gx - 1.0)
+    fy = min(max((y - hbox[1]) * hbox[3], 0.0), gy - 1.0)
+    hist[c, int(fx), int(fy)] += 1
+
+
+@njit(cache=True)
+def _hold_cost(x, y, vx, vy, a, H, acts, fpar, goal, Q, P1):
+    """Cost of holding actuator ``a`` for H steps from a state: Σ dt·ℓ + m (SPEC §3)."""
+    dt = fpar[F_DT]
+    vmax = fpar[F_VMAX]
+    eps2 = fpar[F_EPS] ** 2
+    J = 0.0
+    for _ in range(H):
+        ax, ay = _accel(x, y, acts, a, eps2)
+        x, y, vx, vy = _step(x, y, vx, vy, ax, ay, dt, vmax)
+        J += dt * _quad(Q, x - goal[0], y - goal[1], vx - goal[2], vy - goal[3])
+    return J + _quad(P1, x - goal[0], y - goal[1], vx - goal[2], vy - goal[3])
+
+
+@njit(cache=True)
+def _mig(s0, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, modes,
+         goal, Q, P1, nominal_fixed, out):
+    """Mode insertion gradient d_i(s0) for every actuator in ``modes`` (SPEC §4, Eq. 7-8).
+
+    The nominal is the lookup policy (or the fixed actuator ``nominal_fixed`` when >= 0),
+    simulated for H steps; the adjoint is the exact discrete adjoint of the integrator, so
+    d_i is the derivative of the simulated horizon cost with respect to the duration of
+    mode i inserted at the start. ``ipar[I_TERMINAL_ADJ]`` selects ρ(T) = ∂m/∂x over 0.
+    """
+    H = ipar[I_H]
+    dt = fpar[F_DT]
+    vmax = fpar[F_VMAX]
+    eps2 = fpar[F_EPS] ** 2
+    xs = np.empty((H + 1, 4))
+    aa = np.empty(H, np.int64)
+    xs[0, 0] = s0[0]
+    xs[0, 1] = s0[1]
+    xs[0, 2] = s0[2]
+    xs[0, 3] = s0[3]
+    for k in range(H):
+        x, y, vx, vy = xs[k, 0], xs[k, 1], xs[k, 2], xs[k, 3]
+        if nominal_fixed >= 0:
+            a = nominal_fixed
+        else:
+            a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, eps2)
+        aa[k] = a
+        ax, ay = _accel(x, y, acts, a, eps2)
+        xs[k + 1, 0], xs[k + 1, 1], xs[k + 1, 2], xs[k + 1, 3] = _step(
+            x, y, vx, vy, ax, ay, dt, vmax)
+    Qs = Q + Q.T
+    Ps = P1 + P1.T
+    # λ = ∂J/∂s_H
+    e = xs[H] - goal
+    lam = dt * (Qs @ e)
+    if ipar[I_TERMINAL_ADJ] != 0:
+        lam += Ps @ e
+    gu0 = 0.0
+    gu1 = 0.0
+    for k in range(H - 1, -1, -1):
+        # s_{k+1} from s_k: u = v_k + dt a(p_k); v' = clip(u); p' = p_k + dt v'
+        gvx = lam[2] + dt * lam[0]
+        gvy = lam[3] + dt * lam[1]
+        gu0 = gvx if abs(xs[k + 1, 2]) < vmax else 0.0
+        gu1 = gvy if abs(xs[k + 1, 3]) < vmax else 0.0
+        if k == 0:
+            break
+        x, y = xs[k, 0], xs[k, 1]
+        a = aa[k]
+        # ∂a/∂p of w·sign(d)/max(r², ε²): sign terms have zero derivative; 1/r² does not
+        dx = acts[a, 0] - x
+        dy = acts[a, 1] - y
+        r2 = dx * dx + dy * dy
+        dpx = 0.0
+        dpy = 0.0
+        if r2 > eps2 and acts[a, 2] != 0.0:
+            c = 2.0 * acts[a, 2] / (r2 * r2)  # ∂(w/r²)/∂x = 2w·dx/r⁴ (dx = xs − x)
+            g = _sign(dx) * gu0 + _sign(dy) * gu1
+            dpx = c * dx * g
+            dpy = c * dy * g
+        ek = xs[k] - goal
+        gl = dt * (Qs @ ek)
+        nl0 = lam[0] + dt * dpx + gl[0]
+        nl1 = lam[1] + dt * dpy + gl[1]
+        lam[2] = gu0 + gl[2]
+        lam[3] = gu1 + gl[3]
+        lam[0] = nl0
+        lam[1] = nl1
+    a0 = aa[0]
+    bx, by = _accel(s0[0], s0[1], acts, a0, eps2)
+    for m in range(modes.shape[0]):
+        mx, my = _accel(s0[0], s0[1], acts, modes[m], eps2)
+        out[m] = gu0 * (mx - bx) + gu1 * (my - by)
+
+
+@njit(cache=True, parallel=True)
+def mig_batch(states, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, modes,
+              goal, Q, P1, nominal_fixed):
+    """Mode insertion gradients for many states at once, shape (n, len(modes))."""
+    n = states.shape[0]
+    out = np.empty((n, modes.shape[0]))
+    for i in prange(n):
+        _mig(states[i], ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, modes,
+             goal, Q, P1, nominal_fixed, out[i])
+    return out
+
+
+@njit(cache=True)
+def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts,
+            cands, goal, Q, P1, scratch_s, scratch_d):
+    """Actuator the policy applies at a state: lookup, or MPC over ``cands``."""
+    eps2 = fpar[F_EPS] ** 2
+    base = ipar[I_BASE]
+    if base <= BASE_REGION:
+        return _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, eps2)
+    if ipar[I_OVERRIDE] != 0:
+        a = otable[_code(x, y, osens, src, eps2)]
+        if a >= 0:
+            return a
+    if base == BASE_MPC:
+        best = np.inf
+        besta = cands[0]
+        for c in range(cands.shape[0]):
+            J = _hold_cost(x, y, vx, vy, cands[c], ipar[I_H], acts, fpar, goal, Q, P1)
+            if J < best:
+                best = J
+                besta = cands[c]
+        return besta
+    # SAC-style: most negative MIG relative to the nominal actuator, else the nominal
+    scratch_s[0] = x
+    scratch_s[1] = y
+    scratch_s[2] = vx
+    scratch_s[3] = vy
+    _mig(scratch_s, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, cands,
+         goal, Q, P1, ipar[I_NOMINAL], scratch_d)
+    besta = ipar[I_NOMINAL]
+    best = 0.0
+    for c in range(cands.shape[0]):
+        if scratch_d[c] < best:
+            best = scratch_d[c]
+            besta = cands[c]
+    return besta
+
+
+@njit(cache=True, inline="always")
+def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, sens, table,
+                        src, osens, otable, acts, goal, Q):
+    """Advance one full block of lanes for ``steps`` steps under a lookup policy."""
+    dt = fpar[F_DT]
+    vmax = fpar[F_VMAX]
+    eps2 = fpar[F_EPS] ** 2
+    g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
+    for _ in range(steps):
+        for lane in range(BLOCK):
+            x = xs[lane]
+            y = ys[lane]
+            a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, eps2)
+            ax, ay = _accel(x, y, acts, a, eps2)
+            x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], ax, ay, dt, vmax)
+            xs[lane] = x
+            ys[lane] = y
+            vxs[lane] = vx
+            vys[lane] = vy
+            Js[lane] += dt * _quad(Q, x - g0, y - g1, vx - g2, vy - g3)
+
+
+@njit(cache=True, parallel=True)
+def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, cands,
+            hold, goal, Q, P1, hbox, hist, traj, traj_act):
+    """Advance every trajectory from ``starts`` (n, 4); SPEC §2 dynamics and cost.
+
+    Fixed-horizon mode (``ipar[I_GOALMODE] == 0``): ``ipar[I_STEPS]`` steps, cost
+    ``Σ dt·ℓ(s_{k+1}) + m(s_N)``. Goal mode: stop on reaching within δ of the goal
+    position; cost is the time taken, or ``steps·dt + penalty·distance`` if never reached
+    (SPEC §11). ``hold[i] >= 0`` forces actuator ``hold[i]`` for the first ``ipar[I_NHOLD]``
+    steps. Optional records (pass arrays of size 0 to skip): occupancy counts per chunk
+    ``hist`` (N_CHUNKS, gx, gy) over ``hbox`` = (x0, y0, gx/(x1-x0), gy/(y1-y0)), and full
+    trajectories ``traj`` (n, steps+1, 4) with applied actuators ``traj_act`` (n, steps).
+
+    Returns ``(cost, final_state, steps_taken)``.
+    """
+    n = starts.shape[0]
+    steps = ipar[I_STEPS]
+    goalmode = ipar[I_GOALMODE] != 0
+    nhold = ipar[I_NHOLD]
+    dt = fpar[F_DT]
+    vmax = fpar[F_VMAX]
+    eps2 = fpar[F_EPS] ** 2
+    delta2 = fpar[F_DELTA] ** 2
+    do_hist = hist.shape[0] > 0
+    do_traj = traj.shape[0] > 0
+    cost = np.zeros(n)
+    final = np.empty((n, 4))
+    taken = np.zeros(n, np.int64)
+    nblocks = (n + BLOCK - 1) // BLOCK
+    # common case: fixed horizon, lookup policy, nothing recorded per step
+    fast = (not goalmode and not do_hist and not do_traj and ipar[I_BASE] <= BASE_REGION
+            and nhold == 0)
+    for c in prange(N_CHUNKS):
+        b_lo = (c * nblocks) // N_CHUNKS
+        b_hi = ((c + 1) * nblocks) // N_CHUNKS
+        xs = np.empty(BLOCK)
+        ys = np.empty(BLOCK)
+        vxs = np.empty(BLOCK)
+        vys = np.empty(BLOCK)
+        Js = np.empty(BLOCK)
+        acc = np.empty(BLOCK, np.int64)
+        live = np.empty(BLOCK, np.bool_)
+        done_at = np.empty(BLOCK, np.int64)
+        scratch_s = np.empty(4)
+        scratch_d = np.empty(cands.shape[0])
+        for b in range(b_lo, b_hi):
+            i0 = b * BLOCK
+            m = min(BLOCK, n - i0)
+            for lane in range(m):
+                xs[lane] = starts[i0 + lane, 0]
+                ys[lane] = starts[i0 + lane, 1]
+                vxs[lane] = starts[i0 + lane, 2]
+                vys[lane] = starts[i0 + lane, 3]
+                Js[lane] = 0.0
+                live[lane] = True
+                done_at[lane] = steps
+            if do_traj:
+                for lane in range(m):
+                    for q in range(4):
+                        traj[i0 + lane, 0, q] = starts[i0 + lane, q]
+            if do_hist:
+                for lane in range(m):
+                    _bin(hist, c, xs[lane], ys[lane], hbox)
+            if fast:
+                for lane in range(m, BLOCK):  # pad with copies; their results are dropped
+                    xs[lane] = xs[0]
+                    ys[lane] = ys[0]
+                    vxs[lane] = vxs[0]
+                    vys[lane] = vys[0]
+                    Js[lane] = 0.0
+                _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox,
+                                    sens, table, src, osens, otable, acts, goal, Q)
+            nlive = m
+            for k in range(0 if fast else steps):
+                if goalmode:
+                    for lane in range(m):
+                        if live[lane]:
+                            d2 = (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2
+                            if d2 < delta2:
+                                live[lane] = False
+                                done_at[lane] = k
+                                nlive -= 1
+                    if nlive == 0:
+                        break
+                for lane in range(m):
+                    h = hold[i0 + lane]
+                    if k < nhold and h >= 0:
+                        acc[lane] = h
+                    else:
+                        acc[lane] = _choose(xs[lane], ys[lane], vxs[lane], vys[lane], ipar,
+                                            fpar, raster, rbox, sens, table, src, osens,
+                                            otable, acts, cands, goal, Q, P1, scratch_s,
+                                            scratch_d)
+                for lane in range(m):
+                    if live[lane]:
+                        ax, ay = _accel(xs[lane], ys[lane], acts, acc[lane], eps2)
+                        xs[lane], ys[lane], vxs[lane], vys[lane] = _step(
+                            xs[lane], ys[lane], vxs[lane], vys[lane], ax, ay, dt, vmax)
+                        Js[lane] += dt * _quad(Q, xs[lane] - goal[0], ys[lane] - goal[1],
+                                               vxs[lane] - goal[2], vys[lane] - goal[3])
+                if do_traj:
+                    for lane in range(m):
+                        traj[i0 + lane, k + 1, 0] = xs[lane]
+                        traj[i0 + lane, k + 1, 1] = ys[lane]
+                        traj[i0 + lane, k + 1, 2] = vxs[lane]
+                        traj[i0 + lane, k + 1, 3] = vys[lane]
+                        traj_act[i0 + lane, k] = acc[lane]
+                if do_hist:
+                    for lane in range(m):
+                        if live[lane]:
+                            _bin(hist, c, xs[lane], ys[lane], hbox)
+            for lane in range(m):
+                i = i0 + lane
+                final[i, 0] = xs[lane]
+                final[i, 1] = ys[lane]
+                final[i, 2] = vxs[lane]
+                final[i, 3] = vys[lane]
+                if goalmode:
+                    if live[lane]:
+                        d2 = (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2
+                        if d2 < delta2:
+                            done_at[lane] = steps
+                            cost[i] = steps * dt
+                        else:
+                            cost[i] = steps * dt + fpar[F_PENALTY] * np.sqrt(d2)
+                    else:
+                        cost[i] = done_at[lane] * dt
+                    taken[i] = done_at[lane]
+                else:
+                    cost[i] = Js[lane] + _quad(P1, xs[lane] - goal[0], ys[lane] - goal[1],
+                                               vxs[lane] - goal[2], vys[lane] - goal[3])
+                    taken[i] = steps
+    return cost, final, taken

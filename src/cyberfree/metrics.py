@@ -1,0 +1,255 @@
+"""Design metrics: graph entropy of a policy's FSM (SPEC §6, Eq. 5) and K-L divergence
+between trajectory distributions (SPEC §7, Eq. 6), and the evaluation of a design (SPEC §8).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from .policies import (
+    ContinuousRegionPolicy,
+    FixedMode,
+    Policy,
+    RasterPolicy,
+    RegionOverride,
+    RegionPolicy,
+)
+from .scenario import Scenario
+from .sensors import count_regions
+from .simulate import initial_conditions, rollout
+
+__all__ = [
+    "GraphEntropy",
+    "Evaluation",
+    "Reference",
+    "graph_entropy",
+    "transition_entropy",
+    "kl_divergence",
+    "raster_components",
+    "fsm_nodes",
+    "ideal_reference",
+    "evaluate",
+]
+
+
+@dataclass(frozen=True)
+class GraphEntropy:
+    """Graph entropy of an FSM (SPEC §6): nats and bits, node and non-self edge counts."""
+
+    nats: float
+    nodes: int
+    edges: int
+    visited_nodes: int
+
+    @property
+    def bits(self) -> float:
+        return self.nats / np.log(2.0)
+
+
+def transition_entropy(labels: np.ndarray, n_nodes: int | None = None) -> GraphEntropy:
+    """Entropy of the joint transition distribution of node sequences ``labels`` (n, T).
+
+    Every consecutive pair of steps counts, self-transitions included; the counts are
+    normalised to a joint distribution A and ``h = −Σ A log A`` (natural log).
+    """
+    labels = np.asarray(labels, dtype=np.int64)
+    if labels.ndim != 2 or labels.shape[1] < 2:
+        raise ValueError("labels must be (n_trajectories, n_steps >= 2)")
+    a = labels[:, :-1].ravel()
+    b = labels[:, 1:].ravel()
+    pairs, counts = np.unique(np.stack([a, b]), axis=1, return_counts=True)
+    p = counts / counts.sum()
+    h = max(0.0, float(-(p * np.log(p)).sum()))  # 0.0, not -0.0, for one node
+    visited = len(np.unique(labels))
+    return GraphEntropy(
+        nats=h,
+        nodes=int(n_nodes if n_nodes is not None else visited),
+        edges=int((pairs[0] != pairs[1]).sum()),
+        visited_nodes=int(visited),
+    )
+
+
+def raster_components(modes: np.ndarray) -> tuple[np.ndarray, int]:
+    """Label the maximal 4-connected areas of equal mode of a raster (SPEC §6)."""
+    labels = np.zeros(modes.shape, np.int64)
+    total = 0
+    for m in np.unique(modes):
+        lab, k = ndimage.label(modes == m)  # default structure: 4-connectivity
+        labels[lab > 0] = lab[lab > 0] + total - 1
+        total += k
+    return labels, total
+
+
+def fsm_nodes(policy: Policy, scn: Scenario, positions: np.ndarray) -> tuple[np.ndarray, int]:
+    """FSM node of every position and the policy's node count, or raise for no FSM.
+
+    Nodes are the sensor regions of a region policy and the equal-mode areas of a raster.
+    """
+    if isinstance(policy, FixedMode):
+        return np.zeros(np.shape(positions)[:-1], np.int64), 1
+    if isinstance(policy, RasterPolicy):
+        from .policies import raster_index
+
+        comp, total = raster_components(policy.modes)
+        i, j = raster_index(positions, policy.bounds, policy.shape)
+        return comp[i, j], total
+    if isinstance(policy, RegionPolicy | ContinuousRegionPolicy):
+        codes = policy.codes(scn, positions)
+        return codes, _region_count(scn, policy)
+    if isinstance(policy, RegionOverride):
+        raise TypeError("a region override is an inner policy of Algorithm 2, not a design")
+    raise TypeError(f"{type(policy).__name__} has no finite state machine")
+
+
+def _region_count(scn: Scenario, policy: RegionPolicy | ContinuousRegionPolicy) -> int:
+    return count_regions(scn, policy.sensors)
+
+
+def graph_entropy(policy: Policy, scn: Scenario, positions: np.ndarray) -> GraphEntropy:
+    """Graph entropy of ``policy`` along its own trajectories ``positions`` (n, T, 2)."""
+    labels, n_nodes = fsm_nodes(policy, scn, positions)
+    return transition_entropy(labels, n_nodes)
+
+
+def kl_divergence(p_counts: np.ndarray, q_counts: np.ndarray, alpha: float = 1e-6) -> float:
+    """``KL(P‖Q) = Σ P log(P/Q)`` in nats of two histograms, pseudo-count α (SPEC §7)."""
+    p = np.asarray(p_counts, dtype=float).ravel() + alpha
+    q = np.asarray(q_counts, dtype=float).ravel() + alpha
+    if p.shape != q.shape:
+        raise ValueError(f"histograms differ in shape: {p.shape} vs {q.shape}")
+    p /= p.sum()
+    q /= q.sum()
+    return float(max((p * np.log(p / q)).sum(), 0.0))
+
+
+# -- reference distribution of the ideal controller, computed once -------------------------
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """The ideal controller's occupancy histogram P over the evaluation starts (SPEC §7)."""
+
+    controller: str
+    n: int
+    seed: int
+    histogram: np.ndarray
+    mean_cost: float
+    mean_final_distance: float
+
+
+_REFERENCES: dict[tuple, Reference] = {}
+
+
+def cache_dir() -> Path:
+    """Where computed references live between runs (``CYBERFREE_CACHE`` overrides)."""
+    root = os.environ.get("CYBERFREE_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "cyberfree"
+
+
+def _ideal_policy(controller: str) -> Policy:
+    from .controllers import MPC, ContinuousMPC
+
+    if controller == "mpc":
+        return MPC()
+    if controller == "mpc-continuous":
+        return ContinuousMPC()
+    raise ValueError(f"controller must be 'mpc' or 'mpc-continuous'; got {controller!r}")
+
+
+def ideal_reference(scn: Scenario, controller: str = "mpc", *, n: int | None = None,
+                    seed: int | None = None, use_disk: bool = True) -> Reference:
+    """P of the ideal controller, from memory, the on-disk cache, or computed once."""
+    n = scn.montecarlo.n_eval if n is None else n
+    seed = scn.seeds.eval if seed is None else seed
+    key = (scn.fingerprint, controller, n, seed, tuple(scn.montecarlo.kl_grid))
+    if key in _REFERENCES:
+        return _REFERENCES[key]
+    path = cache_dir() / f"reference-{'-'.join(map(str, key))}.npz"
+    ref = None
+    if use_disk and path.is_file():
+        try:
+            with np.load(path) as d:
+                ref = Reference(controller, n, seed, d["histogram"], float(d["mean_cost"]),
+                                float(d["mean_final_distance"]))
+        except (OSError, KeyError, ValueError):
+            ref = None
+    if ref is None:
+        starts = initial_conditions(scn, n, seed)
+        res = rollout(scn, _ideal_policy(controller), starts,
+                      histogram=tuple(scn.montecarlo.kl_grid))
+        ref = Reference(controller, n, seed, res.histogram, float(res.cost.mean()),
+                        float(res.final_distance(scn).mean()))
+        if use_disk:
+            from .io import atomic_path
+
+            try:
+                with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+                    np.savez(fh, histogram=ref.histogram, mean_cost=ref.mean_cost,
+                             mean_final_distance=ref.mean_final_distance)
+            except OSError:
+                pass  # a read-only cache only costs time
+    _REFERENCES[key] = ref
+    return ref
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """A design scored over M seeded rollouts (SPEC §8)."""
+
+    name: str
+    n: int
+    seed: int
+    mean_cost: float
+    mean_final_distance: float
+    kl_nats: float | None
+    entropy: GraphEntropy | None
+    costs: np.ndarray = field(repr=False)
+    states: np.ndarray = field(repr=False)  # (n, steps+1, 4)
+    histogram: np.ndarray = field(repr=False)
+
+    @property
+    def entropy_nats(self) -> float | None:
+        return None if self.entropy is None else self.entropy.nats
+
+    def to_dict(self) -> dict:
+        """Summary numbers as JSON-ready values."""
+        out = {"name": self.name, "n": self.n, "seed": self.seed,
+               "mean_cost": self.mean_cost, "mean_final_distance": self.mean_final_distance,
+               "kl_nats": self.kl_nats, "entropy_nats": self.entropy_nats}
+        if self.entropy is not None:
+            out |= {"entropy_bits": self.entropy.bits, "nodes": self.entropy.nodes,
+                    "edges": self.entropy.edges}
+        return out
+
+
+def evaluate(scn: Scenario, policy: Policy, *, name: str = "design",
+             reference: Reference | str | None = "mpc", n: int | None = None,
+             seed: int | None = None) -> Evaluation:
+    """Score a design: M seeded rollouts → mean cost, final distance, h and KL (SPEC §8).
+
+    ``reference`` is the ideal controller's :class:`Reference`, or the name of one
+    (``"mpc"``, ``"mpc-continuous"``) to look up or compute once; None skips KL.
+    """
+    n = scn.montecarlo.n_eval if n is None else n
+    seed = scn.seeds.eval if seed is None else seed
+    if isinstance(reference, str):
+        reference = ideal_reference(scn, reference, n=n, seed=seed)
+    starts = initial_conditions(scn, n, seed)
+    res = rollout(scn, policy, starts, record=True, histogram=tuple(scn.montecarlo.kl_grid))
+    try:
+        ent: GraphEntropy | None = graph_entropy(policy, scn, res.positions)
+    except TypeError:
+        ent = None
+    kl = None
+    if reference is not None:
+        if reference.n != n or reference.seed != seed:
+            raise ValueError("reference and design must share the same starts (n and seed)")
+        kl = kl_divergence(reference.histogram, res.histogram, scn.montecarlo.kl_alpha)
+    return Evaluation(name=name, n=n, seed=seed, mean_cost=float(res.cost.mean()),
+                      mean_final_distance=float(res.final_distance(scn).mean()),
+                      kl_nats=kl, entropy=ent, costs=res.cost, states=res.states,
+                      histogram=res.histogram)

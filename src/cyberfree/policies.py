@@ -1,0 +1,257 @@
+"""Policies: what a cell does where (SPEC §5), and how they reach the kernels.
+
+Every policy lowers itself to a :class:`Plan`: a handful of plain arrays plus an integer tag
+that the one compiled rollout loop of :mod:`cyberfree.kernels` understands. Actuator
+indices in a plan point into ``acts`` (rows ``(x, y, w)``); for discrete modes the
+actuator index *is* the mode number (0 = σ0, n = attraction to source n).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import kernels as K
+from .scenario import Scenario
+from .sensors import Comparator, region_codes, sensor_pairs
+
+__all__ = [
+    "Plan",
+    "Policy",
+    "FixedMode",
+    "RasterPolicy",
+    "RegionPolicy",
+    "ContinuousRegionPolicy",
+    "RegionOverride",
+    "mode_actuators",
+    "load_policy",
+]
+
+_I32 = np.int32
+
+
+def mode_actuators(scn: Scenario) -> np.ndarray:
+    """Actuator rows of the discrete modes: row 0 is σ0, row n is source n (SPEC §2)."""
+    acts = np.zeros((scn.n_sources + 1, 3))
+    acts[1:, :2] = scn.source_xy
+    acts[1:, 2] = 1.0
+    return acts
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A policy as kernel arrays. Build with :meth:`Policy.plan`; treat as read-only."""
+
+    base: int
+    acts: np.ndarray
+    raster: np.ndarray = field(default_factory=lambda: np.zeros((1, 1), _I32))
+    rbox: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0, 1.0]))
+    sens: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    table: np.ndarray = field(default_factory=lambda: np.zeros(1, _I32))
+    osens: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    otable: np.ndarray = field(default_factory=lambda: np.full(1, -1, _I32))
+    override: bool = False
+    cands: np.ndarray = field(default_factory=lambda: np.zeros(1, _I32))
+    nominal: int = 0
+
+
+class Policy(ABC):
+    """A map from state to actuator. Concrete policies are small frozen dataclasses."""
+
+    #: graph-entropy nodes are sensor regions (True) or equal-mode raster areas (False)
+    @abstractmethod
+    def plan(self, scn: Scenario) -> Plan:
+        """Lower the policy to kernel arrays for scenario ``scn``."""
+
+    def actuators(self, scn: Scenario, positions: np.ndarray) -> np.ndarray:
+        """Actuator index applied at each position (..., 2), velocity-free policies only."""
+        raise TypeError(f"{type(self).__name__} depends on velocity; no position map")
+
+
+def _raster_box(bounds: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    (x0, x1), (y0, y1) = bounds
+    return np.array([x0, y0, shape[0] / (x1 - x0), shape[1] / (y1 - y0)])
+
+
+def raster_index(positions: np.ndarray, bounds: np.ndarray, shape: tuple[int, int]):
+    """Cell (i, j) of each position on a raster over ``bounds``, clamped (SPEC §2)."""
+    box = _raster_box(bounds, shape)
+    p = np.asarray(positions, dtype=float)
+    fi = np.clip((p[..., 0] - box[0]) * box[2], 0.0, shape[0] - 1.0).astype(np.int64)
+    fj = np.clip((p[..., 1] - box[1]) * box[3], 0.0, shape[1] - 1.0).astype(np.int64)
+    return fi, fj
+
+
+@dataclass(frozen=True)
+class FixedMode(Policy):
+    """Hold one mode everywhere (σ0 is the null policy of Algorithm 1)."""
+
+    mode: int = 0
+
+    def plan(self, scn: Scenario) -> Plan:
+        if not 0 <= self.mode <= scn.n_sources:
+            raise ValueError(f"mode must be in 0..{scn.n_sources}; got {self.mode}")
+        return Plan(base=K.BASE_RASTER, acts=mode_actuators(scn),
+                    raster=np.full((1, 1), self.mode, _I32))
+
+    def actuators(self, scn: Scenario, positions: np.ndarray) -> np.ndarray:
+        return np.full(np.shape(positions)[:-1], self.mode, np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class RasterPolicy(Policy):
+    """One mode per cell of a grid over the workspace (SPEC §5); shape (nx, ny), i along x."""
+
+    modes: np.ndarray
+    bounds: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "modes", np.ascontiguousarray(self.modes, dtype=_I32))
+        object.__setattr__(self, "bounds", np.asarray(self.bounds, dtype=float))
+        if self.modes.ndim != 2 or self.modes.size == 0:
+            raise ValueError(f"raster modes must be a non-empty 2-D array; got {self.modes.shape}")
+
+    @classmethod
+    def null(cls, scn: Scenario, shape: tuple[int, int] = (40, 60)) -> RasterPolicy:
+        """σ0 everywhere on a raster of ``shape`` (the start of Algorithm 1)."""
+        return cls(np.zeros(shape, _I32), scn.bounds)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.modes.shape  # type: ignore[return-value]
+
+    def cell_centres(self) -> np.ndarray:
+        """Centres of the cells, shape (nx, ny, 2)."""
+        (x0, x1), (y0, y1) = self.bounds
+        nx, ny = self.shape
+        xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
+        ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
+        return np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)
+
+    def plan(self, scn: Scenario) -> Plan:
+        if self.modes.min() < 0 or self.modes.max() > scn.n_sources:
+            raise ValueError(f"raster modes must be in 0..{scn.n_sources}")
+        return Plan(base=K.BASE_RASTER, acts=mode_actuators(scn), raster=self.modes,
+                    rbox=_raster_box(self.bounds, self.shape))
+
+    def actuators(self, scn: Scenario, positions: np.ndarray) -> np.ndarray:
+        i, j = raster_index(positions, self.bounds, self.shape)
+        return self.modes[i, j].astype(np.int64)
+
+    def save(self, path: str | Path) -> None:
+        """Write the policy to ``.npz`` (atomically)."""
+        from .io import atomic_path
+
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, kind="raster", modes=self.modes, bounds=self.bounds)
+
+
+def _code_table(n_sensors: int, mapping: Mapping[int, int], default: int) -> np.ndarray:
+    table = np.full(1 << n_sensors, default, _I32)
+    for code, value in mapping.items():
+        table[int(code)] = int(value)
+    return table
+
+
+@dataclass(frozen=True, eq=False)
+class _SensedPolicy(Policy):
+    """Common part of the policies that see the world through comparators (SPEC §10)."""
+
+    sensors: tuple[Comparator, ...]
+
+    @property
+    def pairs(self) -> np.ndarray:
+        """0-based source pairs, one row per sensor (the kernels' form)."""
+        return sensor_pairs(self.sensors)
+
+    @property
+    def sensor_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.sensors)
+
+    def codes(self, scn: Scenario, positions: np.ndarray) -> np.ndarray:
+        """Region code of each position: bit k is sensor k's reading."""
+        return region_codes(positions, scn, self.sensors)
+
+
+@dataclass(frozen=True, eq=False)
+class RegionPolicy(_SensedPolicy):
+    """Sensor bits → mode (SPEC §5); a code not in ``table`` gets σ0."""
+
+    table: Mapping[int, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sensors", tuple(self.sensors))
+        object.__setattr__(self, "table", {int(k): int(v) for k, v in dict(self.table).items()})
+
+    def plan(self, scn: Scenario) -> Plan:
+        return Plan(base=K.BASE_REGION, acts=mode_actuators(scn), sens=self.pairs,
+                    table=_code_table(len(self.sensors), self.table, 0))
+
+    def actuators(self, scn: Scenario, positions: np.ndarray) -> np.ndarray:
+        table = _code_table(len(self.sensors), self.table, 0)
+        return table[self.codes(scn, positions)].astype(np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class ContinuousRegionPolicy(_SensedPolicy):
+    """Sensor bits → an imaginary source location (x, y) (SPEC §5, §12).
+
+    A code without a location gets σ0. Actuator k + 1 of the plan is the k-th location
+    in sorted code order.
+    """
+
+    locations: Mapping[int, tuple[float, float]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sensors", tuple(self.sensors))
+        object.__setattr__(self, "locations", {
+            int(k): (float(v[0]), float(v[1])) for k, v in dict(self.locations).items()})
+
+    def plan(self, scn: Scenario) -> Plan:
+        codes = sorted(self.locations)
+        acts = np.zeros((len(codes) + 1, 3))
+        for k, code in enumerate(codes):
+            acts[k + 1] = (*self.locations[code], 1.0)
+        table = _code_table(len(self.sensors), {c: k + 1 for k, c in enumerate(codes)}, 0)
+        return Plan(base=K.BASE_REGION, acts=acts, sens=self.pairs, table=table)
+
+
+@dataclass(frozen=True, eq=False)
+class RegionOverride(Policy):
+    """Apply ``modes[code]`` inside the listed regions of ``sensors``, ``base`` elsewhere.
+
+    This is the inner policy of Algorithm 2 (SPEC §11): mode s inside region r, the
+    reference policy outside.
+    """
+
+    base: Policy
+    sensors: tuple[Comparator, ...]
+    modes: Mapping[int, int]
+
+    def plan(self, scn: Scenario) -> Plan:
+        inner = self.base.plan(scn)
+        if inner.override:
+            raise ValueError("RegionOverride cannot wrap another override")
+        offset = len(inner.acts)
+        acts = np.concatenate([inner.acts, mode_actuators(scn)])
+        otable = _code_table(len(self.sensors),
+                             {c: m + offset for c, m in self.modes.items()}, -1)
+        return replace(inner, acts=acts, osens=sensor_pairs(self.sensors), otable=otable,
+                       override=True)
+
+
+def load_policy(path: str | Path) -> RasterPolicy:
+    """Read a policy written by :meth:`RasterPolicy.save`."""
+    with np.load(path, allow_pickle=False) as data:
+        if str(data["kind"]) != "raster":
+            raise ValueError(f"{path}: unknown policy kind {data['kind']}")
+        return RasterPolicy(data["modes"], data["bounds"])
+
+
+def table_from_sequence(codes: Sequence[int], modes: Sequence[int]) -> dict[int, int]:
+    """A region table from parallel sequences of codes and modes."""
+    return {int(c): int(m) for c, m in zip(codes, modes, strict=True)}

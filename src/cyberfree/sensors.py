@@ -1,0 +1,438 @@
+"""Chemical-comparator sensors and the regions they sense (SPEC §10, paper Sec. VI).
+
+A comparator ``(i, j)`` reads 1 where source i's concentration ``1 / max(r_i, eps)^2``
+exceeds source j's, i.e. on source i's side of the perpendicular bisector of the two
+sources. A set of comparators splits the workspace D into convex *regions*, one per
+vector of sensor bits (the region *code*, bit k = reading of sensor k). This module
+names and parses sensor sets, computes codes for positions, finds which comparators
+are equivalent on D, and builds the exact region geometry (a line arrangement clipped
+to D) used to count regions and to draw stratified starts for the projection (§11).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from cyberfree.scenario import Scenario
+
+__all__ = [
+    "Comparator",
+    "RegionMap",
+    "SensorError",
+    "NAMED_DESIGNS",
+    "bisector",
+    "comparator_library",
+    "count_regions",
+    "distinct_comparators",
+    "equivalence_classes",
+    "parse_sensors",
+    "region_codes",
+    "region_map",
+    "sample_in_regions",
+    "sensor_pairs",
+]
+
+NAMED_DESIGNS = ("low", "medium", "high")
+MAX_SENSORS = 62  # codes are int64 bit fields
+_REL_TOL = 1e-9  # geometric tolerance, relative to the size of D
+_CHUNK = 1 << 15  # positions per block in region_codes (bounds memory, not a per-point loop)
+_NAME_RE = re.compile(r"^\s*(\d+)\s*/\s*(\d+)\s*$")
+
+
+class SensorError(ValueError):
+    """A sensor specification that breaks a rule; the message names the rule and the item."""
+
+
+@dataclass(frozen=True, order=True)
+class Comparator:
+    """Chemical comparator (i, j), 1-based, i < j: reads 1 where c_i > c_j (SPEC §10)."""
+
+    i: int
+    j: int
+
+    def __post_init__(self) -> None:
+        """Reject ids that are not 1-based integers with i < j (one canonical form per pair)."""
+        for v in (self.i, self.j):
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise SensorError(f"comparator ids must be integers >= 1; got ({self.i}, {self.j})")
+        if not self.i < self.j:
+            raise SensorError(f"comparator needs i < j; got ({self.i}, {self.j})")
+
+    @property
+    def name(self) -> str:
+        """The name ``"i/j"`` used in specs, tables and figures."""
+        return f"{self.i}/{self.j}"
+
+    @property
+    def pair0(self) -> tuple[int, int]:
+        """The 0-based source indices ``(i - 1, j - 1)`` for array indexing."""
+        return (int(self.i) - 1, int(self.j) - 1)
+
+    def __str__(self) -> str:
+        return self.name
+
+
+@dataclass(frozen=True, eq=False)
+class RegionMap:
+    """Exact convex cells of D sensed by a set of comparators, one per code (SPEC §10).
+
+    ``codes`` is sorted; ``polygons[k]`` (counter-clockwise vertices, shape (m, 2)),
+    ``areas[k]`` and ``centroids[k]`` belong to ``codes[k]``. Arrays are read-only;
+    equality is identity (arrays have no single truth value).
+    """
+
+    sensors: tuple[Comparator, ...]
+    codes: np.ndarray
+    polygons: tuple[np.ndarray, ...]
+    areas: np.ndarray
+    centroids: np.ndarray
+
+    @property
+    def n_regions(self) -> int:
+        """Number of regions (distinct codes occurring in D)."""
+        return int(self.codes.shape[0])
+
+    def index_of(self, codes: np.ndarray) -> np.ndarray:
+        """Region index for each code (-1 where the code does not occur in D), for lookups."""
+        codes = np.asarray(codes, dtype=np.int64)
+        pos = np.searchsorted(self.codes, codes)
+        pos_c = np.minimum(pos, max(self.n_regions - 1, 0))
+        hit = (self.n_regions > 0) & (self.codes[pos_c] == codes)
+        return np.where(hit, pos_c, -1).astype(np.int64)
+
+
+# ----------------------------------------------------------------------------------------
+# Library and parsing
+# ----------------------------------------------------------------------------------------
+def comparator_library(scn: Scenario) -> tuple[Comparator, ...]:
+    """All comparators i < j of the scenario's sources, lexicographic (SPEC §10 library)."""
+    n = scn.n_sources
+    return tuple(Comparator(i, j) for i in range(1, n + 1) for j in range(i + 1, n + 1))
+
+
+def _parse_item(item: object, n: int) -> Comparator:
+    """One sensor name or Comparator, checked against n sources (see parse_sensors)."""
+    if isinstance(item, Comparator):
+        i, j = int(item.i), int(item.j)
+        label = item.name
+    elif isinstance(item, str):
+        label = item.strip()
+        if not label:
+            raise SensorError("sensor list has an empty item (check for a stray comma)")
+        m = _NAME_RE.match(label)
+        if m is None:
+            raise SensorError(
+                f"sensor '{label}' is malformed: a comparator is written 'i/j' with "
+                "source ids i and j, e.g. '1/2'"
+            )
+        i, j = int(m.group(1)), int(m.group(2))
+    else:
+        raise SensorError(f"sensor {item!r} is neither a name 'i/j' nor a Comparator")
+    if i == j:
+        raise SensorError(f"sensor '{label}' compares source {i} with itself; need i != j")
+    for v in (i, j):
+        if not 1 <= v <= n:
+            raise SensorError(
+                f"sensor '{label}' names unknown source {v}; source ids are 1..{n}"
+            )
+    return Comparator(min(i, j), max(i, j))
+
+
+def parse_sensors(spec: str | Sequence[str | Comparator], scn: Scenario) -> tuple[Comparator, ...]:
+    """Sensors from a design name or a list of comparator names, in bit order (SPEC §10).
+
+    ``spec`` is ``"low"`` (1/2, 1/5), ``"medium"`` (1/2, 1/3, …, 1/n: source 1 against
+    every other source), ``"high"`` (``distinct_comparators``), a comma-separated string
+    such as ``"1/2, 3/6"`` or a sequence of names / :class:`Comparator`. The user's order
+    is kept (it is the bit order of region codes). A reversed name ``"2/1"`` is normalised
+    to ``1/2`` (the same sensor with its output inverted spans the same regions). Raises
+    :class:`SensorError` for an empty list, a malformed name ("1-2", "a/b", "1/1"), an
+    unknown source id, or a duplicate (after normalisation).
+    """
+    n = scn.n_sources
+    if isinstance(spec, str):
+        key = spec.strip().lower()
+        if key == "low":
+            items: Sequence[str | Comparator] = ("1/2", "1/5")
+        elif key == "medium":
+            items = tuple(f"1/{j}" for j in range(2, n + 1))
+        elif key == "high":
+            items = distinct_comparators(scn)
+        elif not key:
+            raise SensorError("sensor list is empty: give a design (low, medium, high) "
+                              "or comparators like '1/2,3/6'")
+        else:
+            items = spec.split(",")
+        design = key if key in NAMED_DESIGNS else None
+    else:
+        items = list(spec)
+        design = None
+        if not items:
+            raise SensorError("sensor list is empty: give at least one comparator like '1/2'")
+    try:
+        sensors = tuple(_parse_item(it, n) for it in items)
+    except SensorError as err:
+        if design is not None:
+            raise SensorError(f"sensor design '{design}' does not fit this scenario "
+                              f"({n} sources): {err}") from None
+        raise
+    if not sensors:
+        raise SensorError("sensor list is empty: give at least one comparator like '1/2'")
+    seen: set[Comparator] = set()
+    for s in sensors:
+        if s in seen:
+            raise SensorError(f"sensor '{s.name}' is listed twice; each comparator may "
+                              "appear once")
+        seen.add(s)
+    if len(sensors) > MAX_SENSORS:
+        raise SensorError(f"too many sensors ({len(sensors)}); at most {MAX_SENSORS} fit "
+                          "in a region code")
+    return sensors
+
+
+def sensor_pairs(sensors: Sequence[Comparator]) -> np.ndarray:
+    """The sensors as an int64 (ns, 2) array of 0-based source indices, for compiled kernels."""
+    return np.asarray([s.pair0 for s in sensors], dtype=np.int64).reshape(-1, 2)
+
+
+# ----------------------------------------------------------------------------------------
+# Readings
+# ----------------------------------------------------------------------------------------
+def region_codes(positions: np.ndarray, scn: Scenario,
+                 sensors: Sequence[Comparator]) -> np.ndarray:
+    """Region code of each position (..., 2): bit k = 1 << k is sensor k's reading (SPEC §10).
+
+    Reading ``max(r_i, eps) < max(r_j, eps)`` (squared, so no root and no division): a
+    position on a source gives ``eps`` there and stays finite.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim == 0 or pos.shape[-1] != 2:
+        raise ValueError(f"positions must have shape (..., 2); got {pos.shape}")
+    sensors = tuple(sensors)
+    if len(sensors) > MAX_SENSORS:
+        raise SensorError(f"too many sensors ({len(sensors)}); at most {MAX_SENSORS} fit "
+                          "in a region code")
+    out_shape = pos.shape[:-1]
+    flat = pos.reshape(-1, 2)
+    codes = np.zeros(flat.shape[0], dtype=np.int64)
+    if not sensors:
+        return codes.reshape(out_shape)
+    pairs = sensor_pairs(sensors)
+    used = np.unique(pairs)
+    src = scn.source_xy[used]  # (u, 2)
+    col = np.searchsorted(used, pairs)  # (ns, 2) rows into the distance block
+    eps2 = float(scn.dynamics.eps) ** 2
+    for start in range(0, flat.shape[0], _CHUNK):  # blocks bound memory and stay in cache
+        x, y = flat[start:start + _CHUNK, 0], flat[start:start + _CHUNK, 1]
+        r2 = np.maximum((x[None, :] - src[:, :1]) ** 2 + (y[None, :] - src[:, 1:]) ** 2, eps2)
+        acc = codes[start:start + _CHUNK]  # a view: filled in place
+        for k, (ci, cj) in enumerate(col):  # loop over sensors, vectorised over positions
+            acc |= (r2[ci] < r2[cj]).astype(np.int64) << np.int64(k)
+    return codes.reshape(out_shape)
+
+
+# ----------------------------------------------------------------------------------------
+# Bisector geometry and equivalence
+# ----------------------------------------------------------------------------------------
+def bisector(comp: Comparator, scn: Scenario) -> tuple[np.ndarray, float]:
+    """Unit normal n and offset c of the bisector: comparator reads 1 iff n·p < c (SPEC §10).
+
+    For coincident sources (no bisector) returns n = 0, c = 0: the comparator never reads 1.
+    """
+    a, b = scn.source_xy[list(comp.pair0)]
+    n = b - a
+    c = 0.5 * (float(b @ b) - float(a @ a))
+    norm = float(np.hypot(*n))
+    if norm == 0.0:
+        return np.zeros(2), 0.0
+    return n / norm, c / norm
+
+
+def _scale(scn: Scenario) -> float:
+    """Length scale of D for geometric tolerances."""
+    b = scn.bounds
+    return float(max(b[0, 1] - b[0, 0], b[1, 1] - b[1, 0], np.abs(b).max()))
+
+
+def _corners(scn: Scenario) -> np.ndarray:
+    """Corners of D, counter-clockwise from (x0, y0)."""
+    (x0, x1), (y0, y1) = scn.bounds
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
+
+
+def _lines(scn: Scenario, sensors: Sequence[Comparator]) -> tuple[np.ndarray, np.ndarray]:
+    """Canonical (sign-fixed) unit lines (k, 3) = (nx, ny, c) and whether each cuts D's interior."""
+    rows = [bisector(s, scn) for s in sensors]
+    lines = np.array([[n[0], n[1], c] for n, c in rows], dtype=np.float64).reshape(-1, 3)
+    nx, ny = lines[:, 0], lines[:, 1]
+    flip = (nx < -1e-12) | ((np.abs(nx) <= 1e-12) & (ny < 0))
+    lines = np.where(flip[:, None], -lines, lines)
+    tol = _REL_TOL * _scale(scn)
+    s = _corners(scn) @ lines[:, :2].T - lines[:, 2]  # (4, k) signed distances
+    nonzero = np.hypot(nx, ny) > 0
+    cuts = nonzero & (s.max(axis=0) > tol) & (s.min(axis=0) < -tol)
+    return lines, cuts
+
+
+def _line_groups(scn: Scenario, sensors: Sequence[Comparator]) -> tuple[np.ndarray, np.ndarray]:
+    """Group label per sensor (same label = same split of D) and whether the group cuts D."""
+    lines, cuts = _lines(scn, sensors)
+    tol = _REL_TOL * _scale(scn)
+    same = (np.abs(lines[:, None, :2] - lines[None, :, :2]).max(axis=2) <= 1e-9) & (
+        np.abs(lines[:, None, 2] - lines[None, :, 2]) <= tol)
+    same &= cuts[:, None] & cuts[None, :]
+    same |= ~cuts[:, None] & ~cuts[None, :]  # all constant-on-D sensors split D trivially
+    label = np.argmax(same, axis=1)  # first equivalent sensor (same is reflexive)
+    return label, cuts
+
+
+def equivalence_classes(scn: Scenario) -> tuple[tuple[Comparator, ...], ...]:
+    """Library comparators grouped by identical split of D up to complement (SPEC §10).
+
+    Exact, from the bisector lines: two comparators whose bisectors cut the interior of
+    D are equivalent iff the lines coincide. Comparators whose bisector misses the
+    interior of D are constant on D; they all induce the trivial split and form one class
+    together. Each class is sorted; classes are ordered by their first member.
+    """
+    lib = comparator_library(scn)
+    if not lib:
+        return ()
+    label, _ = _line_groups(scn, lib)
+    classes = [tuple(sorted(s for s, lab in zip(lib, label, strict=True) if lab == g))
+               for g in np.unique(label)]
+    return tuple(sorted(classes, key=lambda c: c[0]))
+
+
+def distinct_comparators(scn: Scenario) -> tuple[Comparator, ...]:
+    """First member of each equivalence class: the library without redundant splits (SPEC §10)."""
+    return tuple(c[0] for c in equivalence_classes(scn))
+
+
+# ----------------------------------------------------------------------------------------
+# Exact region geometry
+# ----------------------------------------------------------------------------------------
+def _polygon_area_centroid(poly: np.ndarray) -> tuple[float, np.ndarray]:
+    """Shoelace area and area centroid of a counter-clockwise polygon."""
+    x, y = poly[:, 0], poly[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    area = 0.5 * float(cross.sum())
+    if area <= 0.0:
+        return 0.0, poly.mean(axis=0)
+    cx = float(((x + xn) * cross).sum()) / (6.0 * area)
+    cy = float(((y + yn) * cross).sum()) / (6.0 * area)
+    return area, np.array([cx, cy])
+
+
+def _clip(poly: np.ndarray, s: np.ndarray, keep_negative: bool, tol: float) -> np.ndarray:
+    """Part of a convex polygon on one side of a line, given vertex signed distances s.
+
+    Vertices within tol of the line count as on it (kept on both sides, no new vertex),
+    so no zero-area sliver is created.
+    """
+    sd = s if keep_negative else -s
+    inside = sd <= tol
+    s_next = np.roll(sd, -1)
+    p_next = np.roll(poly, -1, axis=0)
+    crosses = ((sd < -tol) & (s_next > tol)) | ((sd > tol) & (s_next < -tol))
+    t = np.divide(sd, sd - s_next, out=np.zeros_like(sd), where=crosses)
+    cut = poly + t[:, None] * (p_next - poly)
+    cand = np.stack([poly, cut], axis=1).reshape(-1, 2)  # vertex k, then crossing on edge k
+    mask = np.stack([inside, crosses], axis=1).reshape(-1)
+    return cand[mask]
+
+
+def region_map(scn: Scenario, sensors: Sequence[Comparator]) -> RegionMap:
+    """Exact regions of D for a sensor set: D split by each distinct bisector (SPEC §10).
+
+    Starts from the rectangle D and cuts every convex cell by each distinct bisector line
+    in turn (half-plane clipping with a small tolerance); coincident lines of equivalent
+    sensors cut once, and lines missing D's interior do not cut. Each final cell's code is
+    ``region_codes`` of its centroid, so every bit is assigned, equivalent sensors included.
+    """
+    sensors = tuple(sensors)
+    tol = _REL_TOL * _scale(scn)
+    polys: list[np.ndarray] = [_corners(scn)]
+    if sensors:
+        label, cuts = _line_groups(scn, sensors)
+        lines, _ = _lines(scn, sensors)
+        for k in np.unique(label[cuts]):
+            n, c = lines[k, :2], lines[k, 2]
+            nxt: list[np.ndarray] = []
+            for poly in polys:  # loop over cells (few), not over points
+                s = poly @ n - c
+                if s.max() > tol and s.min() < -tol:
+                    nxt.extend((_clip(poly, s, True, tol), _clip(poly, s, False, tol)))
+                else:
+                    nxt.append(poly)
+            polys = nxt
+    ac = [_polygon_area_centroid(p) for p in polys]
+    keep = [k for k, (a, _) in enumerate(ac) if a > tol * tol]
+    polys = [polys[k] for k in keep]
+    areas = np.array([ac[k][0] for k in keep], dtype=np.float64)
+    centroids = np.array([ac[k][1] for k in keep], dtype=np.float64).reshape(-1, 2)
+    codes = region_codes(centroids, scn, sensors)
+    order = np.argsort(codes, kind="stable")
+    codes = codes[order]
+    if np.any(np.diff(codes) == 0):  # cannot happen for a line arrangement; guard anyway
+        raise RuntimeError("region_map: two cells share a code; sensor geometry is degenerate")
+    return RegionMap(
+        sensors=sensors,
+        codes=_frozen(codes),
+        polygons=tuple(_frozen(polys[k]) for k in order),
+        areas=_frozen(areas[order]),
+        centroids=_frozen(centroids[order]),
+    )
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    """A read-only copy, so a frozen RegionMap cannot be changed through its arrays."""
+    out = np.array(arr, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+def count_regions(scn: Scenario, sensors: Sequence[Comparator]) -> int:
+    """Number of distinct sensed regions of D, exact from the clipped arrangement (SPEC §10)."""
+    return region_map(scn, sensors).n_regions
+
+
+def sample_in_regions(rmap: RegionMap, n_per_region: int,
+                      seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """n uniform points inside each region, grouped in codes order, seeded (SPEC §11 starts).
+
+    Each convex cell is fan-triangulated; a triangle is picked with probability
+    proportional to its area and a point drawn uniformly in it. Returns ``starts``
+    (R * n, 2) and ``region_index`` (R * n,) int64 into ``rmap.codes``.
+    """
+    if n_per_region < 0:
+        raise ValueError(f"n_per_region must be >= 0; got {n_per_region}")
+    nreg = rmap.n_regions
+    rng = np.random.default_rng(seed)
+    if nreg == 0 or n_per_region == 0:
+        return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+    sizes = np.array([p.shape[0] - 2 for p in rmap.polygons], dtype=np.int64)
+    a = np.concatenate([np.repeat(p[:1], p.shape[0] - 2, axis=0) for p in rmap.polygons])
+    b = np.concatenate([p[1:-1] for p in rmap.polygons])
+    c = np.concatenate([p[2:] for p in rmap.polygons])
+    u, v = (b - a).T, (c - a).T
+    tri_area = np.abs(0.5 * (u[0] * v[1] - u[1] * v[0]))
+    tri_reg = np.repeat(np.arange(nreg), sizes)
+    first = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    cum = np.cumsum(tri_area)
+    reg_lo = cum[first] - tri_area[first]  # cumulative area before each region
+    reg_area = np.bincount(tri_reg, weights=tri_area, minlength=nreg)
+    region_index = np.repeat(np.arange(nreg, dtype=np.int64), n_per_region)
+    w = rng.random(region_index.shape[0])
+    r = rng.random((region_index.shape[0], 2))
+    target = reg_lo[region_index] + w * reg_area[region_index]
+    tri = np.searchsorted(cum, target, side="right")
+    tri = np.clip(tri, first[region_index], first[region_index] + sizes[region_index] - 1)
+    flip = r.sum(axis=1) > 1.0
+    r = np.where(flip[:, None], 1.0 - r, r)
+    starts = a[tri] + r[:, :1] * (b[tri] - a[tri]) + r[:, 1:] * (c[tri] - a[tri])
+    return starts, region_index

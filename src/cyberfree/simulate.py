@@ -1,0 +1,135 @@
+"""Batched rollouts of any policy (SPEC §2), and seeded initial conditions.
+
+:func:`rollout` validates, lowers the policy to its :class:`~cyberfree.policies.Plan`,
+calls the compiled kernel once for the whole batch, and wraps what was asked for: costs and
+final states always; an occupancy histogram or full trajectories only on request, so a
+million trajectories never allocate a million trajectories' worth of states.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels as K
+from .policies import Plan, Policy
+from .scenario import Scenario
+
+__all__ = ["RolloutResult", "rollout", "initial_conditions", "kernel_args"]
+
+
+def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
+    """``n`` starts uniform in the workspace at rest, from ``seed`` (SPEC §2, §8)."""
+    if n <= 0:
+        raise ValueError(f"n must be a positive count; got {n}")
+    rng = np.random.default_rng(seed)
+    (x0, x1), (y0, y1) = scn.bounds
+    starts = np.zeros((n, 4))
+    starts[:, 0] = rng.uniform(x0, x1, n)
+    starts[:, 1] = rng.uniform(y0, y1, n)
+    return starts
+
+
+@dataclass(frozen=True, eq=False)
+class RolloutResult:
+    """What a batch of rollouts recorded. Arrays are per trajectory, in start order."""
+
+    cost: np.ndarray
+    final: np.ndarray
+    steps_taken: np.ndarray
+    histogram: np.ndarray | None = None  # (gx, gy) counts of visited positions
+    states: np.ndarray | None = None  # (n, steps+1, 4)
+    actuators: np.ndarray | None = None  # (n, steps) actuator index applied at each step
+
+    @property
+    def positions(self) -> np.ndarray:
+        if self.states is None:
+            raise ValueError("trajectories were not recorded; pass record=True")
+        return self.states[..., :2]
+
+    def final_distance(self, scn: Scenario) -> np.ndarray:
+        return np.hypot(*(self.final[:, :2] - scn.goal_state[:2]).T)
+
+
+def kernel_args(scn: Scenario, plan: Plan, *, steps: int | None = None,
+                goal_delta: float | None = None, penalty: float = 100.0, n_hold: int = 0,
+                terminal_adjoint: bool = False) -> dict[str, np.ndarray]:
+    """The scenario-level kernel parameters (``ipar``, ``fpar``, goal, weights, sources)."""
+    ipar = np.zeros(K.N_IPAR, np.int64)
+    ipar[K.I_STEPS] = scn.steps if steps is None else steps
+    ipar[K.I_H] = scn.horizon_steps
+    ipar[K.I_BASE] = plan.base
+    ipar[K.I_OVERRIDE] = int(plan.override)
+    ipar[K.I_NHOLD] = n_hold
+    ipar[K.I_GOALMODE] = int(goal_delta is not None)
+    ipar[K.I_NOMINAL] = plan.nominal
+    ipar[K.I_TERMINAL_ADJ] = int(terminal_adjoint)
+    fpar = np.zeros(K.N_FPAR)
+    fpar[K.F_DT] = scn.dt
+    fpar[K.F_EPS] = scn.dynamics.eps
+    fpar[K.F_VMAX] = scn.dynamics.vmax
+    fpar[K.F_DELTA] = 0.0 if goal_delta is None else goal_delta
+    fpar[K.F_PENALTY] = penalty
+    return {"ipar": ipar, "fpar": fpar, "goal": scn.goal_state, "Q": scn.Q, "P1": scn.P1,
+            "src": np.ascontiguousarray(scn.source_xy)}
+
+
+def rollout(
+    scn: Scenario,
+    policy: Policy | Plan,
+    starts: np.ndarray,
+    *,
+    steps: int | None = None,
+    record: bool = False,
+    histogram: tuple[int, int] | None = None,
+    hold: np.ndarray | None = None,
+    n_hold: int = 0,
+    goal_delta: float | None = None,
+    penalty: float = 100.0,
+) -> RolloutResult:
+    """Simulate ``policy`` from every row of ``starts`` (n, 4) in one compiled call.
+
+    Parameters
+    ----------
+    steps : episode length in steps (default tf/dt).
+    record : keep full trajectories and applied actuators.
+    histogram : (gx, gy) to count visited positions on a grid over D (SPEC §7).
+    hold, n_hold : per-trajectory actuator forced for the first ``n_hold`` steps (-1: none).
+    goal_delta : goal mode of Algorithm 2 (SPEC §11): stop within δ of the goal; cost is
+        time to goal, or ``steps·dt + penalty·distance`` when not reached.
+    """
+    plan = policy if isinstance(policy, Plan) else policy.plan(scn)
+    starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 4))
+    n = len(starts)
+    args = kernel_args(scn, plan, steps=steps, goal_delta=goal_delta, penalty=penalty,
+                       n_hold=n_hold)
+    nsteps = int(args["ipar"][K.I_STEPS])
+    if hold is None:
+        hold_arr = np.full(n, -1, np.int32)
+    else:
+        hold_arr = np.ascontiguousarray(hold, dtype=np.int32)
+        if hold_arr.shape != (n,):
+            raise ValueError(f"hold must have one entry per start ({n}); got {hold_arr.shape}")
+    if histogram is not None:
+        gx, gy = histogram
+        hist = np.zeros((K.N_CHUNKS, gx, gy), np.int64)
+        (x0, x1), (y0, y1) = scn.bounds
+        hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
+    else:
+        hist = np.zeros((0, 1, 1), np.int64)
+        hbox = np.zeros(4)
+    if record:
+        traj = np.empty((n, nsteps + 1, 4))
+        traj_act = np.empty((n, nsteps), np.int32)
+    else:
+        traj = np.empty((0, 1, 4))
+        traj_act = np.empty((0, 1), np.int32)
+    cost, final, taken = K.rollout(
+        starts, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table,
+        args["src"], plan.osens, plan.otable, np.ascontiguousarray(plan.acts), plan.cands,
+        hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act)
+    return RolloutResult(
+        cost=cost, final=final, steps_taken=taken,
+        histogram=hist.sum(axis=0) if histogram is not None else None,
+        states=traj if record else None, actuators=traj_act if record else None)

@@ -1,0 +1,1 @@
+"""Stages of the paper pipeline: each computes one section once and returns its outputs."""

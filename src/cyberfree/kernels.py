@@ -52,12 +52,27 @@ def _code(x, y, sens, src, eps2):
 
 
 @njit(cache=True, inline="always")
-def _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, eps2):
+def _override(x, y, ipar, src, osens, otable, ocode, oact, eps2):
+    """Actuator forced by a region override at (x, y), or -1 (SPEC §11's inner policy).
+
+    ``ipar[I_OVERRIDE]``: 0 none; 1 the table ``otable[code]`` (-1 = no override);
+    2 per trajectory: actuator ``oact`` while the code equals ``ocode``.
+    """
+    mode = ipar[I_OVERRIDE]
+    if mode == 0:
+        return -1
+    code = _code(x, y, osens, src, eps2)
+    if mode == 1:
+        return otable[code]
+    return oact if code == ocode else -1
+
+
+@njit(cache=True, inline="always")
+def _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, ocode, oact, eps2):
     """Actuator index of a lookup policy (raster or region), after any region override."""
-    if ipar[I_OVERRIDE] != 0:
-        a = otable[_code(x, y, osens, src, eps2)]
-        if a >= 0:
-            return a
+    a = _override(x, y, ipar, src, osens, otable, ocode, oact, eps2)
+    if a >= 0:
+        return a
     if ipar[I_BASE] == BASE_REGION:
         return table[_code(x, y, sens, src, eps2)]
     nx = raster.shape[0]
@@ -138,7 +153,8 @@ def _mig(s0, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, mo
         if nominal_fixed >= 0:
             a = nominal_fixed
         else:
-            a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, eps2)
+            a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, -1, -1,
+                        eps2)
         aa[k] = a
         ax, ay = _accel(x, y, acts, a, eps2)
         xs[k + 1, 0], xs[k + 1, 1], xs[k + 1, 2], xs[k + 1, 3] = _step(
@@ -201,17 +217,17 @@ def mig_batch(states, ipar, fpar, raster, rbox, sens, table, src, osens, otable,
 
 
 @njit(cache=True)
-def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts,
-            cands, goal, Q, P1, scratch_s, scratch_d):
+def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, otable, ocode,
+            oact, acts, cands, goal, Q, P1, scratch_s, scratch_d):
     """Actuator the policy applies at a state: lookup, or MPC over ``cands``."""
     eps2 = fpar[F_EPS] ** 2
     base = ipar[I_BASE]
     if base <= BASE_REGION:
-        return _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, eps2)
-    if ipar[I_OVERRIDE] != 0:
-        a = otable[_code(x, y, osens, src, eps2)]
-        if a >= 0:
-            return a
+        return _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, ocode, oact,
+                       eps2)
+    a = _override(x, y, ipar, src, osens, otable, ocode, oact, eps2)
+    if a >= 0:
+        return a
     if base == BASE_MPC:
         best = np.inf
         besta = cands[0]
@@ -239,7 +255,7 @@ def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, ota
 
 @njit(cache=True, inline="always")
 def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, sens, table,
-                        src, osens, otable, acts, goal, Q):
+                        src, osens, otable, ocodes, oacts, acts, goal, Q):
     """Advance one full block of lanes for ``steps`` steps under a lookup policy."""
     dt = fpar[F_DT]
     vmax = fpar[F_VMAX]
@@ -249,7 +265,8 @@ def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, s
         for lane in range(BLOCK):
             x = xs[lane]
             y = ys[lane]
-            a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, eps2)
+            a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable,
+                        ocodes[lane], oacts[lane], eps2)
             ax, ay = _accel(x, y, acts, a, eps2)
             x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], ax, ay, dt, vmax)
             xs[lane] = x
@@ -260,17 +277,19 @@ def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, s
 
 
 @njit(cache=True, parallel=True)
-def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, cands,
-            hold, goal, Q, P1, hbox, hist, traj, traj_act):
+def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, oinside, acts,
+            cands, hold, goal, Q, P1, hbox, hist, traj, traj_act):
     """Advance every trajectory from ``starts`` (n, 4); SPEC §2 dynamics and cost.
 
     Fixed-horizon mode (``ipar[I_GOALMODE] == 0``): ``ipar[I_STEPS]`` steps, cost
     ``Σ dt·ℓ(s_{k+1}) + m(s_N)``. Goal mode: stop on reaching within δ of the goal
     position; cost is the time taken, or ``steps·dt + penalty·distance`` if never reached
     (SPEC §11). ``hold[i] >= 0`` forces actuator ``hold[i]`` for the first ``ipar[I_NHOLD]``
-    steps. Optional records (pass arrays of size 0 to skip): occupancy counts per chunk
-    ``hist`` (N_CHUNKS, gx, gy) over ``hbox`` = (x0, y0, gx/(x1-x0), gy/(y1-y0)), and full
-    trajectories ``traj`` (n, steps+1, 4) with applied actuators ``traj_act`` (n, steps).
+    steps. ``oinside`` (n, 2) holds the per-trajectory override (code, actuator) when
+    ``ipar[I_OVERRIDE] == 2``, else (0, 2). Optional records (pass arrays of size 0 to
+    skip): occupancy counts per chunk ``hist`` (N_CHUNKS, gx, gy) over ``hbox`` =
+    (x0, y0, gx/(x1-x0), gy/(y1-y0)), and full trajectories ``traj`` (n, steps+1, 4)
+    with applied actuators ``traj_act`` (n, steps).
 
     Returns ``(cost, final_state, steps_taken)``.
     """
@@ -287,6 +306,7 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, a
     cost = np.zeros(n)
     final = np.empty((n, 4))
     taken = np.zeros(n, np.int64)
+    per_traj = ipar[I_OVERRIDE] == 2
     nblocks = (n + BLOCK - 1) // BLOCK
     # common case: fixed horizon, lookup policy, nothing recorded per step
     fast = (not goalmode and not do_hist and not do_traj and ipar[I_BASE] <= BASE_REGION
@@ -304,6 +324,8 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, a
         done_at = np.empty(BLOCK, np.int64)
         scratch_s = np.empty(4)
         scratch_d = np.empty(cands.shape[0])
+        ocodes = np.full(BLOCK, -1, np.int64)
+        oacts = np.full(BLOCK, -1, np.int64)
         for b in range(b_lo, b_hi):
             i0 = b * BLOCK
             m = min(BLOCK, n - i0)
@@ -315,6 +337,9 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, a
                 Js[lane] = 0.0
                 live[lane] = True
                 done_at[lane] = steps
+                if per_traj:
+                    ocodes[lane] = oinside[i0 + lane, 0]
+                    oacts[lane] = oinside[i0 + lane, 1]
             if do_traj:
                 for lane in range(m):
                     for q in range(4):
@@ -329,8 +354,11 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, a
                     vxs[lane] = vxs[0]
                     vys[lane] = vys[0]
                     Js[lane] = 0.0
+                    ocodes[lane] = ocodes[0]
+                    oacts[lane] = oacts[0]
                 _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox,
-                                    sens, table, src, osens, otable, acts, goal, Q)
+                                    sens, table, src, osens, otable, ocodes, oacts, acts, goal,
+                                    Q)
             nlive = m
             for k in range(0 if fast else steps):
                 if goalmode:
@@ -350,8 +378,8 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, a
                     else:
                         acc[lane] = _choose(xs[lane], ys[lane], vxs[lane], vys[lane], ipar,
                                             fpar, raster, rbox, sens, table, src, osens,
-                                            otable, acts, cands, goal, Q, P1, scratch_s,
-                                            scratch_d)
+                                            otable, ocodes[lane], oacts[lane], acts, cands,
+                                            goal, Q, P1, scratch_s, scratch_d)
                 for lane in range(m):
                     if live[lane]:
                         ax, ay = _accel(xs[lane], ys[lane], acts, acc[lane], eps2)

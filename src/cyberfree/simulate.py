@@ -8,13 +8,15 @@ million trajectories never allocate a million trajectories' worth of states.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from . import kernels as K
-from .policies import Plan, Policy
+from .policies import Plan, Policy, mode_actuators
 from .scenario import Scenario
+from .sensors import Comparator, sensor_pairs
 
 __all__ = ["RolloutResult", "rollout", "initial_conditions", "kernel_args"]
 
@@ -54,13 +56,14 @@ class RolloutResult:
 
 def kernel_args(scn: Scenario, plan: Plan, *, steps: int | None = None,
                 goal_delta: float | None = None, penalty: float = 100.0, n_hold: int = 0,
-                terminal_adjoint: bool = False) -> dict[str, np.ndarray]:
+                terminal_adjoint: bool = False, per_trajectory: bool = False
+                ) -> dict[str, np.ndarray]:
     """The scenario-level kernel parameters (``ipar``, ``fpar``, goal, weights, sources)."""
     ipar = np.zeros(K.N_IPAR, np.int64)
     ipar[K.I_STEPS] = scn.steps if steps is None else steps
     ipar[K.I_H] = scn.horizon_steps
     ipar[K.I_BASE] = plan.base
-    ipar[K.I_OVERRIDE] = int(plan.override)
+    ipar[K.I_OVERRIDE] = 0 if not plan.override else (2 if per_trajectory else 1)
     ipar[K.I_NHOLD] = n_hold
     ipar[K.I_GOALMODE] = int(goal_delta is not None)
     ipar[K.I_NOMINAL] = plan.nominal
@@ -87,6 +90,7 @@ def rollout(
     n_hold: int = 0,
     goal_delta: float | None = None,
     penalty: float = 100.0,
+    inside: tuple[Sequence[Comparator], np.ndarray, np.ndarray] | None = None,
 ) -> RolloutResult:
     """Simulate ``policy`` from every row of ``starts`` (n, 4) in one compiled call.
 
@@ -98,12 +102,29 @@ def rollout(
     hold, n_hold : per-trajectory actuator forced for the first ``n_hold`` steps (-1: none).
     goal_delta : goal mode of Algorithm 2 (SPEC §11): stop within δ of the goal; cost is
         time to goal, or ``steps·dt + penalty·distance`` when not reached.
+    inside : ``(sensors, codes, modes)``, one code and mode per trajectory: trajectory i
+        applies discrete mode ``modes[i]`` while its region code under ``sensors`` is
+        ``codes[i]``, the policy elsewhere (the inner loop of Algorithm 2, batched).
     """
     plan = policy if isinstance(policy, Plan) else policy.plan(scn)
     starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 4))
     n = len(starts)
+    oinside = np.zeros((0, 2), np.int64)
+    if inside is not None:
+        if plan.override:
+            raise ValueError("a policy with a region override cannot take 'inside' as well")
+        sensors, codes, modes = inside
+        codes = np.asarray(codes, dtype=np.int64)
+        modes = np.asarray(modes, dtype=np.int64)
+        if codes.shape != (n,) or modes.shape != (n,):
+            raise ValueError(f"inside codes and modes need one entry per start ({n})")
+        if modes.min(initial=0) < 0 or modes.max(initial=0) > scn.n_sources:
+            raise ValueError(f"inside modes must be in 0..{scn.n_sources}")
+        oinside = np.column_stack([codes, modes + len(plan.acts)])
+        plan = replace(plan, acts=np.concatenate([plan.acts, mode_actuators(scn)]),
+                       osens=sensor_pairs(sensors), override=True)
     args = kernel_args(scn, plan, steps=steps, goal_delta=goal_delta, penalty=penalty,
-                       n_hold=n_hold)
+                       n_hold=n_hold, per_trajectory=inside is not None)
     nsteps = int(args["ipar"][K.I_STEPS])
     if hold is None:
         hold_arr = np.full(n, -1, np.int32)
@@ -127,7 +148,8 @@ def rollout(
         traj_act = np.empty((0, 1), np.int32)
     cost, final, taken = K.rollout(
         starts, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table,
-        args["src"], plan.osens, plan.otable, np.ascontiguousarray(plan.acts), plan.cands,
+        args["src"], plan.osens, plan.otable, oinside, np.ascontiguousarray(plan.acts),
+        plan.cands,
         hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act)
     return RolloutResult(
         cost=cost, final=final, steps_taken=taken,

@@ -217,8 +217,58 @@ def mig_batch(states, ipar, fpar, raster, rbox, sens, table, src, osens, otable,
 
 
 @njit(cache=True)
+def _mpc_choose(x, y, vx, vy, H, fpar, cand_xyw, cands, goal, Q, P1, scratch_c):
+    """Exhaustive MPC (SPEC §3): the candidate whose hold for H steps costs least.
+
+    All candidates advance together (structure of arrays, candidate loop innermost) so the
+    compiler vectorises across them; ties go to the first candidate.
+    """
+    dt = fpar[F_DT]
+    vmax = fpar[F_VMAX]
+    eps2 = fpar[F_EPS] ** 2
+    nc = cands.shape[0]
+    px = scratch_c[0]
+    py = scratch_c[1]
+    qx = scratch_c[2]
+    qy = scratch_c[3]
+    J = scratch_c[4]
+    cx = cand_xyw[0]
+    cy = cand_xyw[1]
+    cw = cand_xyw[2]
+    for c in range(nc):
+        px[c] = x
+        py[c] = y
+        qx[c] = vx
+        qy[c] = vy
+        J[c] = 0.0
+    for _ in range(H):
+        for c in range(nc):
+            dx = cx[c] - px[c]
+            dy = cy[c] - py[c]
+            inv = cw[c] / max(dx * dx + dy * dy, eps2)
+            nvx = min(max(qx[c] + dt * inv * _sign(dx), -vmax), vmax)
+            nvy = min(max(qy[c] + dt * inv * _sign(dy), -vmax), vmax)
+            npx = px[c] + dt * nvx
+            npy = py[c] + dt * nvy
+            px[c] = npx
+            py[c] = npy
+            qx[c] = nvx
+            qy[c] = nvy
+            J[c] += dt * _quad(Q, npx - goal[0], npy - goal[1], nvx - goal[2], nvy - goal[3])
+    best = np.inf
+    besta = cands[0]
+    for c in range(nc):
+        Jc = J[c] + _quad(P1, px[c] - goal[0], py[c] - goal[1], qx[c] - goal[2],
+                          qy[c] - goal[3])
+        if Jc < best:
+            best = Jc
+            besta = cands[c]
+    return besta
+
+
+@njit(cache=True)
 def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, otable, ocode,
-            oact, acts, cands, goal, Q, P1, scratch_s, scratch_d):
+            oact, acts, cands, cand_xyw, goal, Q, P1, scratch_s, scratch_d, scratch_c):
     """Actuator the policy applies at a state: lookup, or MPC over ``cands``."""
     eps2 = fpar[F_EPS] ** 2
     base = ipar[I_BASE]
@@ -229,14 +279,8 @@ def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, ota
     if a >= 0:
         return a
     if base == BASE_MPC:
-        best = np.inf
-        besta = cands[0]
-        for c in range(cands.shape[0]):
-            J = _hold_cost(x, y, vx, vy, cands[c], ipar[I_H], acts, fpar, goal, Q, P1)
-            if J < best:
-                best = J
-                besta = cands[c]
-        return besta
+        return _mpc_choose(x, y, vx, vy, ipar[I_H], fpar, cand_xyw, cands, goal, Q, P1,
+                           scratch_c)
     # SAC-style: most negative MIG relative to the nominal actuator, else the nominal
     scratch_s[0] = x
     scratch_s[1] = y
@@ -324,6 +368,11 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
         done_at = np.empty(BLOCK, np.int64)
         scratch_s = np.empty(4)
         scratch_d = np.empty(cands.shape[0])
+        scratch_c = np.empty((5, cands.shape[0]))
+        cand_xyw = np.empty((3, cands.shape[0]))
+        for q in range(cands.shape[0]):
+            for r in range(3):
+                cand_xyw[r, q] = acts[cands[q], r]
         ocodes = np.full(BLOCK, -1, np.int64)
         oacts = np.full(BLOCK, -1, np.int64)
         for b in range(b_lo, b_hi):
@@ -379,7 +428,8 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
                         acc[lane] = _choose(xs[lane], ys[lane], vxs[lane], vys[lane], ipar,
                                             fpar, raster, rbox, sens, table, src, osens,
                                             otable, ocodes[lane], oacts[lane], acts, cands,
-                                            goal, Q, P1, scratch_s, scratch_d)
+                                            cand_xyw, goal, Q, P1, scratch_s, scratch_d,
+                                            scratch_c)
                 for lane in range(m):
                     if live[lane]:
                         ax, ay = _accel(xs[lane], ys[lane], acts, acc[lane], eps2)

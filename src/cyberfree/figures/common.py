@@ -77,7 +77,7 @@ def plot_policy_map(scn: Scenario, policy: Policy, ax=None, *, resolution: int =
 
 
 def plot_trajectories(scn: Scenario, states: np.ndarray, ax=None, *, title: str | None = None,
-                      max_lines: int = 1000, color: str = "k", alpha: float = 0.08):
+                      max_lines: int = 1000, color: str = "k", alpha: float = 0.15):
     """Row (d) of Fig. 5: Monte-Carlo trajectories (positions of ``states`` (n, T, ≥2))."""
     fig, ax = _axes(ax)
     pos = np.asarray(states)[:max_lines, :, :2]

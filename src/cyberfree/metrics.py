@@ -51,6 +51,18 @@ class GraphEntropy:
         return self.nats / np.log(2.0)
 
 
+def transition_counts(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distinct transitions (from, to) between consecutive steps of ``labels`` (n, T), counted."""
+    labels = np.asarray(labels, dtype=np.int64)
+    lo = labels.min()
+    span = int(labels.max() - lo) + 1
+    shifted = labels - lo
+    code = shifted[:, :-1] * span + shifted[:, 1:]  # one int64 per pair: fast unique
+    pairs, counts = np.unique(code.ravel(), return_counts=True)
+    a, b = np.divmod(pairs, span)
+    return a + lo, b + lo, counts
+
+
 def transition_entropy(labels: np.ndarray, n_nodes: int | None = None) -> GraphEntropy:
     """Entropy of the joint transition distribution of node sequences ``labels`` (n, T).
 
@@ -60,16 +72,14 @@ def transition_entropy(labels: np.ndarray, n_nodes: int | None = None) -> GraphE
     labels = np.asarray(labels, dtype=np.int64)
     if labels.ndim != 2 or labels.shape[1] < 2:
         raise ValueError("labels must be (n_trajectories, n_steps >= 2)")
-    a = labels[:, :-1].ravel()
-    b = labels[:, 1:].ravel()
-    pairs, counts = np.unique(np.stack([a, b]), axis=1, return_counts=True)
+    a, b, counts = transition_counts(labels)
     p = counts / counts.sum()
     h = max(0.0, float(-(p * np.log(p)).sum()))  # 0.0, not -0.0, for one node
     visited = len(np.unique(labels))
     return GraphEntropy(
         nats=h,
         nodes=int(n_nodes if n_nodes is not None else visited),
-        edges=int((pairs[0] != pairs[1]).sum()),
+        edges=int((a != b).sum()),
         visited_nodes=int(visited),
     )
 

@@ -131,6 +131,7 @@ def reproduce(out, seed, quick, scenario) -> None:
 def design() -> None:
     """Synthesise designs: actuation first, projection onto sensors, sensing first."""
 
+from .actuation_first import command as _af; design.add_command(_af)  # noqa: E402, E702, I001
 
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
 from ..io import atomic_path  # noqa: E402
-from ..metrics import fsm_nodes  # noqa: E402
+from ..metrics import fsm_nodes, transition_counts  # noqa: E402
 from ..policies import Policy  # noqa: E402
 from ..scenario import Scenario  # noqa: E402
 
@@ -107,9 +107,8 @@ def plot_fsm(scn: Scenario, policy: Policy, states: np.ndarray, ax=None, *,
     node_mode[inv] = modes.ravel()
     for k in keep:
         g.add_node(int(k))
-    a = inv.reshape(labels.shape)
-    pairs = np.unique(np.stack([a[:, :-1].ravel(), a[:, 1:].ravel()]), axis=1)
-    for u, v in pairs.T:
+    src_nodes, dst_nodes, _ = transition_counts(inv.reshape(labels.shape))
+    for u, v in zip(src_nodes, dst_nodes, strict=True):
         if u != v and u in g and v in g:
             g.add_edge(int(u), int(v))
     layout = {k: (cx[k], cy[k]) for k in g.nodes}

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .controllers import MPC, ContinuousMPC
-from .metrics import evaluate, ideal_reference
+from .metrics import evaluate, ideal_evaluation, ideal_reference
 from .policies import FixedMode, Policy
 from .scenario import Scenario
 from .simulate import rollout
@@ -47,8 +47,11 @@ def evaluate_controller(scn: Scenario, controller: str, *, n: int | None = None,
     """
     policy = controller_policy(controller)
     ref_name = "mpc-continuous" if controller == "mpc-continuous" else "mpc"
-    ref = ideal_reference(scn, ref_name, n=n, seed=seed)
-    ev = evaluate(scn, policy, name=controller, reference=ref, n=n, seed=seed)
+    if controller == ref_name:
+        ev = ideal_evaluation(scn, controller, n=n, seed=seed)
+    else:
+        ref = ideal_reference(scn, ref_name, n=n, seed=seed)
+        ev = evaluate(scn, policy, name=controller, reference=ref, n=n, seed=seed)
     summary = {"controller": controller, "n": ev.n, "mean_cost": ev.mean_cost,
                "mean_final_distance": ev.mean_final_distance, "kl_nats": ev.kl_nats,
                "entropy_nats": ev.entropy_nats}

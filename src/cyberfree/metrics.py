@@ -5,7 +5,7 @@ between trajectory distributions (SPEC §7, Eq. 6), and the evaluation of a desi
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +33,7 @@ __all__ = [
     "raster_components",
     "fsm_nodes",
     "ideal_reference",
+    "ideal_evaluation",
     "evaluate",
 ]
 
@@ -188,11 +189,8 @@ def ideal_reference(scn: Scenario, controller: str = "mpc", *, n: int | None = N
         except (OSError, KeyError, ValueError):
             ref = None
     if ref is None:
-        starts = initial_conditions(scn, n, seed)
-        res = rollout(scn, _ideal_policy(controller), starts,
-                      histogram=tuple(scn.montecarlo.kl_grid))
-        ref = Reference(controller, n, seed, res.histogram, float(res.cost.mean()),
-                        float(res.final_distance(scn).mean()))
+        ev = ideal_evaluation(scn, controller, n=n, seed=seed)
+        ref = Reference(controller, n, seed, ev.histogram, ev.mean_cost, ev.mean_final_distance)
         if use_disk:
             from .io import atomic_path
 
@@ -204,6 +202,26 @@ def ideal_reference(scn: Scenario, controller: str = "mpc", *, n: int | None = N
                 pass  # a read-only cache only costs time
     _REFERENCES[key] = ref
     return ref
+
+
+_IDEAL_EVALUATIONS: dict[tuple, Evaluation] = {}
+
+
+def ideal_evaluation(scn: Scenario, controller: str = "mpc", *, n: int | None = None,
+                     seed: int | None = None) -> Evaluation:
+    """The ideal controller's own evaluation (KL 0 by definition), computed once per process.
+
+    Its histogram is the reference P of :func:`ideal_reference`, so the ideal's rollouts
+    are never run twice.
+    """
+    n = scn.montecarlo.n_eval if n is None else n
+    seed = scn.seeds.eval if seed is None else seed
+    key = (scn.fingerprint, controller, n, seed, tuple(scn.montecarlo.kl_grid))
+    if key not in _IDEAL_EVALUATIONS:
+        ev = evaluate(scn, _ideal_policy(controller), name=controller, reference=None, n=n,
+                      seed=seed)
+        _IDEAL_EVALUATIONS[key] = replace(ev, kl_nats=0.0)
+    return _IDEAL_EVALUATIONS[key]
 
 
 @dataclass(frozen=True, eq=False)

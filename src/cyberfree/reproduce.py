@@ -13,7 +13,7 @@ from pathlib import Path
 from .api import controller_policy
 from .figures import plot_policy_map, plot_trajectories, save_figure
 from .io import write_json
-from .metrics import evaluate, ideal_reference
+from .metrics import evaluate, ideal_evaluation, ideal_reference
 from .scenario import Scenario
 
 __all__ = ["OutputDirError", "Reproduction", "run_reproduction", "MARKER"]
@@ -82,38 +82,78 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     return rep
 
 
+class _Progress:
+    """One line per stage step: stage name, elapsed time, what it is doing."""
+
+    def __init__(self, echo: Callable[[str], None], n_stages: int) -> None:
+        self.echo = echo
+        self.n = n_stages
+        self.k = 0
+        self.t0 = time.perf_counter()
+        self.stage = ""
+
+    def start(self, name: str) -> None:
+        self.k += 1
+        self.stage = name
+        self.echo(f"[{self.k}/{self.n}] {name}")
+
+    def __call__(self, message: str) -> None:
+        self.echo(f"      {time.perf_counter() - self.t0:6.1f} s  {self.stage}: {message}")
+
+
 def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None]) -> Reproduction:
     from .report import write_report
+    from .stages import actuation_first
 
     timing: dict[str, float] = {}
     metrics: dict = {"scenario": scn.name, "fingerprint": scn.fingerprint}
     figures: dict[str, list[Path]] = {}
     fig_dir = work / "figures"
+    progress = _Progress(echo, 2)
 
-    t0 = time.perf_counter()
-    echo("[1/1] ideal and null controllers")
-    ideal = {}
+    def timed(name: str, fn, *args, **kwargs):
+        t = time.perf_counter()
+        out = fn(*args, **kwargs)
+        timing[name] = round(time.perf_counter() - t, 3)
+        return out
+
+    progress.start("ideal and null controllers")
+    metrics["controllers"], figs = timed("controllers", _controllers_stage, scn, fig_dir,
+                                         progress)
+    figures |= figs
+
+    progress.start("actuation first")
+    af_metrics, figs, _af_result = timed("actuation_first", actuation_first.run_stage, scn,
+                                         fig_dir, progress, progress=progress)
+    metrics["actuation_first"] = af_metrics
+    figures |= figs
+
+    metrics["timing"] = timing
+    write_json(work / "metrics.json", metrics)
+    rep = Reproduction(out=work, metrics=metrics, figures=figures)
+    write_report(rep, scn)
+    echo(f"done in {time.perf_counter() - progress.t0:.1f} s")
+    return rep
+
+
+def _controllers_stage(scn: Scenario, fig_dir: Path, progress: Callable[[str], None]
+                       ) -> tuple[dict, dict[str, list[Path]]]:
+    """The ideal controllers (each its own reference) and the null policy against the MPC."""
+    evs = []
     for name in ("mpc", "mpc-continuous"):
-        ref = ideal_reference(scn, name)
-        ev = evaluate(scn, controller_policy(name), name=name, reference=ref)
-        ideal[name] = ev
-    null = evaluate(scn, controller_policy("zero"), name="zero", reference="mpc")
-    metrics["controllers"] = {ev.name: ev.to_dict() for ev in (*ideal.values(), null)}
-    for ev in (*ideal.values(), null):
+        progress(f"{name}: {scn.montecarlo.n_eval} rollouts")
+        evs.append(ideal_evaluation(scn, name))
+    evs.append(evaluate(scn, controller_policy("zero"), name="zero",
+                        reference=ideal_reference(scn, "mpc")))
+    figures = {}
+    for ev in evs:
         figures[f"trajectories_{ev.name}"] = save_figure(
             plot_trajectories(scn, ev.states, title=f"{ev.name}: {ev.n} trajectories"),
             fig_dir / f"trajectories_{ev.name}")
     figures["policy_zero"] = save_figure(
         plot_policy_map(scn, controller_policy("zero"), title="null policy σ0"),
         fig_dir / "policy_zero")
-    timing["controllers"] = time.perf_counter() - t0
-
-    metrics["timing"] = timing
-    write_json(work / "metrics.json", metrics)
-    rep = Reproduction(out=work, metrics=metrics, figures=figures)
-    write_report(rep, scn)
-    echo(f"done in {sum(timing.values()):.1f} s")
-    return rep
+    return {ev.name: ev.to_dict() for ev in evs}, figures
 
 
 def load_metrics(out: str | Path) -> dict:

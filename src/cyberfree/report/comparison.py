@@ -1,0 +1,137 @@
+"""The paper-vs-measured table (SPEC §14) and the summary of every design, from metrics."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+__all__ = ["paper_comparison", "design_summary"]
+
+REPRODUCED = "reproduced"
+
+
+def _row(claim: str, paper: str, measured: str, ok: bool, why: str) -> dict:
+    return {"claim": claim, "paper": paper, "measured": measured,
+            "verdict": REPRODUCED if ok else f"differs: {why}"}
+
+
+def _monotone(values: Sequence[float], increasing: bool) -> bool:
+    pairs = list(zip(values, values[1:], strict=False))
+    return all((b >= a) if increasing else (b <= a) for a, b in pairs)
+
+
+def _trend(names: Sequence[str], values: Sequence[float]) -> str:
+    return ", ".join(f"{n} {v:.3g}" for n, v in zip(names, values, strict=True))
+
+
+def paper_comparison(metrics: dict) -> list[dict]:
+    """Every claim of SPEC §14 with the paper's value, the measured one and a verdict."""
+    rows: list[dict] = []
+    sensors = metrics.get("sensors")
+    if sensors:
+        rows.append(_row("comparators in the library / distinct", "15 / 10",
+                         f"{sensors['comparators']} / {sensors['distinct']}",
+                         (sensors["comparators"], sensors["distinct"]) == (15, 10),
+                         "the equivalence is computed exactly from the bisectors clipped to D"))
+        reg = sensors["regions"]
+        rows.append(_row("regions of the medium set", "9", str(reg["medium"]),
+                         reg["medium"] == 9,
+                         "exact count of the bisector arrangement clipped to D = [0,4]x[0,6] "
+                         "(the paper does not state D; no rectangle tried gives 9)"))
+        rows.append(_row("regions of all ten distinct comparators", "32", str(reg["high"]),
+                         reg["high"] == 32,
+                         "exact count of the arrangement clipped to D; the paper's count is "
+                         "not reproducible for the stated sources with any tried rectangle"))
+    af = metrics.get("actuation_first")
+    if af:
+        its = af["iterations"]
+        hs = [it["entropy_nats"] for it in its]
+        kls = [it["kl_nats"] for it in its]
+        chat = af["chattering"]
+        rows.append(_row("chattering policy complexity h", "7.6035 nats",
+                         f"{chat['entropy_nats']:.4f} nats ({chat['nodes']} nodes)",
+                         abs(chat["entropy_nats"] - 7.6035) < 0.05 * 7.6035,
+                         "same construction, different raster and velocity draw; the paper "
+                         "gives neither, so h differs in value but is several times that of "
+                         "Algorithm 1's result as the paper finds"))
+        rows.append(_row("Algorithm 1 iterates start from h = 0 and complexity rises", "yes",
+                         _trend([f"k={it['k']}" for it in its], hs),
+                         hs[0] == 0.0 and _monotone(hs, True),
+                         "h is not monotone along the iterates"))
+        rows.append(_row("along Algorithm 1, embodiment improves (KL falls)", "yes",
+                         _trend([f"k={it['k']}" for it in its], kls), _monotone(kls, False),
+                         "KL is not monotone along the iterates"))
+    proj = metrics.get("projections")
+    if proj and all(k in proj for k in ("low", "medium", "high")):
+        names = ["high", "medium", "low"]
+        h = [proj[n]["entropy_nats"] for n in names]
+        kl = [proj[n]["kl_nats"] for n in names]
+        d = [proj[n]["mean_final_distance"] for n in names]
+        rows.append(_row("fewer sensors → lower h", "yes", _trend(names, h),
+                         _monotone(h, False), "h does not fall with every removal of sensors"))
+        rows.append(_row("fewer sensors → higher KL (Sec. VI, with the erratum's sign)", "yes",
+                         _trend(names, kl), _monotone(kl, True),
+                         "region-constant modes hover differently near the goal; see the "
+                         "sensors section"))
+        rows.append(_row("fewer sensors → larger final distance", "yes", _trend(names, d),
+                         _monotone(d, True), "final distance does not grow with every removal"))
+    sf = metrics.get("sensing_first")
+    if sf and sf.get("projections"):
+        subsets = list(sf["projections"])
+        sizes = [len(s.split(",")) for s in subsets]
+        order = [s for _, s in sorted(zip(sizes, subsets, strict=True), reverse=True)]
+        kl = [sf["projections"][s]["kl_nats"] for s in order]
+        d = [sf["projections"][s]["mean_final_distance"] for s in order]
+        h = [sf["projections"][s]["entropy_nats"] for s in order]
+        rows.append(_row("fewer actuators → higher KL", "yes", _trend(order, kl),
+                         _monotone(kl, True), "see the sensing-first section"))
+        rows.append(_row("fewer actuators → larger final distance", "yes", _trend(order, d),
+                         _monotone(d, True), "final distance does not grow with every removal"))
+        rows.append(_row("fewer actuators → lower h", "yes", _trend(order, h),
+                         _monotone(h, False), "the projected tables merge fewer regions than "
+                         "expected"))
+        if af:
+            h_af = af["iterations"][-1]["entropy_nats"]
+            h_sf = sf["continuous"]["entropy_nats"]
+            rows.append(_row("sensing-first designs are more complex than actuation-first",
+                             "yes", f"sensing first h {h_sf:.3g} vs actuation first h "
+                             f"{h_af:.3g}", h_sf > h_af,
+                             "the actuation-first raster makes more distinctions here"))
+    return rows
+
+
+def design_summary(metrics: dict) -> list[dict]:
+    """One row per design: sensors, actuators, regions, h, gates, KL, cost, final distance."""
+    rows: list[dict] = []
+
+    def add(design, src, sensors="–", actuators="–", regions=None, gates=None):
+        rows.append({"design": design, "sensors": sensors, "actuators": actuators,
+                     "regions": regions, "h (nats)": src.get("entropy_nats"),
+                     "gates": gates, "KL (nats)": src.get("kl_nats"),
+                     "mean cost": src.get("eval_cost", src.get("mean_cost")),
+                     "final distance": src.get("mean_final_distance")})
+
+    ctrl = metrics.get("controllers", {})
+    labels = {"mpc": ("ideal: discrete MPC", "unlimited", "1..6"),
+              "mpc-continuous": ("ideal: continuous MPC", "unlimited", "anywhere"),
+              "zero": ("null policy σ0", "none", "none")}
+    for key, (name, sens, acts) in labels.items():
+        if key in ctrl:
+            add(name, ctrl[key], sens, acts)
+    af = metrics.get("actuation_first")
+    if af:
+        fin = af["iterations"][-1]
+        add(f"actuation first (k = {fin['k']})", fin, "perfect (raster)", "1..6",
+            regions=fin["nodes"])
+        add("chattering policy", af["chattering"], "perfect (raster)", "1..6",
+            regions=af["chattering"]["nodes"])
+    for key, p in (metrics.get("projections") or {}).items():
+        add(f"sensors: {key}", p, ",".join(p.get("sensors", [])), "1..6",
+            regions=p.get("regions"), gates=p.get("gates"))
+    sf = metrics.get("sensing_first")
+    if sf:
+        add("sensing first: continuous", sf["continuous"], "all distinct", "anywhere",
+            regions=sf.get("regions"))
+        for key, p in sf.get("projections", {}).items():
+            add(f"sensing first: {{{key}}}", p, "all distinct", key,
+                regions=sf.get("regions"), gates=p.get("gates"))
+    return rows

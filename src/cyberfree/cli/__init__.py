@@ -131,7 +131,15 @@ def reproduce(out, seed, quick, scenario) -> None:
 def design() -> None:
     """Synthesise designs: actuation first, projection onto sensors, sensing first."""
 
-from .actuation_first import command as _af; design.add_command(_af)  # noqa: E402, E702, I001
+# Each command lives in its own module; the groups above own the names.
+from .actuation_first import command as _actuation_first  # noqa: E402
+from .sensors import project_command as _project_sensors  # noqa: E402
+from .sensors import sensors_command as _sensors  # noqa: E402
+
+main.add_command(_sensors)
+design.add_command(_actuation_first)
+design.add_command(_project_sensors)
+
 
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -1,0 +1,403 @@
+"""Stage: sensors and projection (paper Sec. VI) — the comparator library, Algorithm 2 onto the
+low / medium / high sensor sets, the hardware each design becomes, Fig. 7, 9, 10, 11.
+
+:func:`project_design` is one design end to end (projection, evaluation, logic, closed-loop
+re-check, exports); :func:`run_stage` runs the three named designs for ``reproduce``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..metrics import Evaluation, evaluate, ideal_reference
+from ..policies import Policy, RegionPolicy
+from ..scenario import Scenario
+from ..sensors import (
+    NAMED_DESIGNS,
+    Comparator,
+    RegionMap,
+    comparator_library,
+    count_regions,
+    distinct_comparators,
+    equivalence_classes,
+    parse_sensors,
+    region_codes,
+    region_map,
+)
+from ..simulate import initial_conditions, rollout
+from ..synthesis.projection import ProjectionResult, project
+
+__all__ = [
+    "PAPER_REGION_COUNTS",
+    "SensorDesign",
+    "closed_loop_recheck",
+    "default_reference",
+    "logic_policy",
+    "project_design",
+    "run_stage",
+    "sensor_library_summary",
+]
+
+#: what the paper reports (Sec. VI, Fig. 7 and 12); our exact counts are for SPEC's D
+PAPER_REGION_COUNTS = {"medium": 9, "high": 32}
+
+#: file stems of the stage's figures
+FIGURES = {"fig7": "fig7_sensor_library", "fig9": "fig9_low_design",
+           "fig10": "fig10_high_design", "medium": "design_medium", "fig11": "fig11_designs"}
+
+
+# ----------------------------------------------------------------------------------------
+# Library summary (``cyberfree sensors``)
+# ----------------------------------------------------------------------------------------
+def sensor_library_summary(scn: Scenario) -> dict:
+    """Library size, distinct comparators, equivalence classes and exact region counts."""
+    classes = equivalence_classes(scn)
+    regions = {}
+    for name in NAMED_DESIGNS:
+        try:
+            regions[name] = count_regions(scn, parse_sensors(name, scn))
+        except ValueError:  # a named design that this scenario's sources cannot form
+            regions[name] = None
+    return {"comparators": len(comparator_library(scn)),
+            "distinct": len(distinct_comparators(scn)),
+            "classes": [[c.name for c in cls] for cls in classes],
+            "regions": regions}
+
+
+# ----------------------------------------------------------------------------------------
+# One design
+# ----------------------------------------------------------------------------------------
+def default_reference(scn: Scenario) -> Policy:
+    """The final policy of Algorithm 1 for ``scn`` (computed once, then cached on disk)."""
+    from ..synthesis.line_search import actuation_first_cached
+
+    return actuation_first_cached(scn).final
+
+
+def logic_policy(sensors: tuple[Comparator, ...], logic) -> RegionPolicy:
+    """Region policy whose mode for *every* code (2^n) comes from the minimised logic.
+
+    Codes on which several enables are on (only possible off the care set) have no mode;
+    they get σ0 here, and :func:`closed_loop_recheck` counts any visit to a don't-care.
+    """
+    from ..hardware import evaluate_logic
+
+    all_codes = np.arange(1 << len(sensors), dtype=np.int64)
+    modes = evaluate_logic(logic, all_codes)
+    return RegionPolicy(sensors, {int(c): int(m) for c, m in zip(all_codes, modes, strict=True)
+                                  if m > 0})
+
+
+def closed_loop_recheck(scn: Scenario, sensors: tuple[Comparator, ...], logic,
+                        evaluation: Evaluation, care_codes: np.ndarray) -> dict:
+    """Re-run the evaluation with modes from the minimised logic (not the table); compare.
+
+    Same starts as ``evaluation``; ``equal`` means costs and whole trajectories agree bit
+    for bit, so what was scored is what is built. Also counts steps spent on codes outside
+    the care set (don't-cares, where the logic is free) — 0 unless a cell leaves D.
+    """
+    starts = initial_conditions(scn, evaluation.n, evaluation.seed)
+    res = rollout(scn, logic_policy(sensors, logic), starts, record=True)
+    equal = bool(np.array_equal(res.cost, evaluation.costs)
+                 and np.array_equal(res.states, evaluation.states))
+    codes = region_codes(res.positions, scn, sensors)
+    off = ~np.isin(codes, np.asarray(care_codes))
+    return {"equal": equal, "n": int(evaluation.n), "seed": int(evaluation.seed),
+            "max_cost_difference": float(np.max(np.abs(res.cost - evaluation.costs))),
+            "dont_care_steps": int(off.sum())}
+
+
+@dataclass(frozen=True, eq=False)
+class SensorDesign:
+    """A projected design with its scores and its hardware (SPEC §11, §13).
+
+    ``table`` is the design (code → mode over the regions of D): the one-pass projection
+    (the paper's) unless ``design_table == "iterated"``. ``projection`` is the full
+    Algorithm 2 record (every round when iterated), ``evaluation`` scores ``table``, and
+    ``iterated_evaluation`` the iterated table when the projection was iterated.
+    """
+
+    name: str
+    scenario: Scenario = field(repr=False)
+    projection: ProjectionResult
+    table: Mapping[int, int]
+    design_table: str
+    region_map: RegionMap = field(repr=False)
+    evaluation: Evaluation = field(repr=False)
+    logic: Any = field(repr=False)  # hardware.LogicDesign
+    gates: int | None
+    recheck: Mapping[str, Any]
+    iterated_evaluation: Evaluation | None = field(default=None, repr=False)
+    bench_passed: bool | None = None
+    files: Mapping[str, Path] = field(default_factory=dict)
+    reference: str = "actuation_first"
+    seconds: float = 0.0
+
+    @property
+    def sensors(self) -> tuple[Comparator, ...]:
+        return self.projection.sensors
+
+    @property
+    def policy(self) -> RegionPolicy:
+        """The design as a region policy (what was evaluated)."""
+        return RegionPolicy(self.sensors, dict(self.table))
+
+    @property
+    def time_to_goal_cost(self) -> float:
+        """Closed-loop time-to-goal cost of the design over the projection's starts."""
+        p = self.projection
+        return p.table_costs[p.chosen_round - 1 if self.design_table == "iterated" else 0]
+
+    def summary(self) -> dict:
+        """The ``design project-sensors --json`` contract."""
+        ev = self.evaluation
+        return {"sensors": list(self.projection.sensor_names),
+                "regions": self.projection.n_regions,
+                "table": {str(int(c)): int(self.table[int(c)]) for c in self.projection.codes},
+                "logic": self.logic.expression_strings("variables"),
+                "entropy_nats": ev.entropy_nats, "kl_nats": ev.kl_nats,
+                "mean_cost": ev.mean_cost, "mean_final_distance": ev.mean_final_distance,
+                "gates": self.gates}
+
+    def metrics(self, root: Path | None = None) -> dict:
+        """Everything measured about the design, JSON-ready (``metrics.json["projections"]``)."""
+        ev = self.evaluation
+        p = self.projection
+        out = self.summary() | {
+            "name": self.name,
+            "reference": self.reference,
+            "design_table": self.design_table,
+            "entropy_bits": None if ev.entropy is None else ev.entropy.bits,
+            "nodes": None if ev.entropy is None else ev.entropy.nodes,
+            "edges": None if ev.entropy is None else ev.entropy.edges,
+            "literals": self.logic.n_literals, "terms": self.logic.n_terms,
+            "logic_by_sensor": self.logic.expression_strings("sensors"),
+            "time_to_goal_cost": self.time_to_goal_cost,
+            "closed_loop_recheck": dict(self.recheck),
+            "testbench_passed": self.bench_passed,
+            "seconds": self.seconds,
+            "projection": p.to_dict(),
+        }
+        if self.iterated_evaluation is not None:
+            it = self.iterated_evaluation
+            one = p.history[0]
+            out["iterated"] = {
+                "table": {str(int(c)): int(p.table[int(c)]) for c in p.codes},
+                "rounds": p.rounds, "converged": p.converged, "chosen_round": p.chosen_round,
+                "time_to_goal_cost": p.table_costs[p.chosen_round - 1],
+                "one_pass_time_to_goal_cost": p.table_costs[0],
+                "changed_regions": sum(int(one[int(c)] != p.table[int(c)]) for c in p.codes),
+                "entropy_nats": it.entropy_nats, "kl_nats": it.kl_nats,
+                "mean_cost": it.mean_cost, "mean_final_distance": it.mean_final_distance}
+        if self.files:
+            out["files"] = {k: _rel(v, root) for k, v in self.files.items()}
+        return out
+
+
+def _rel(path: Path, root: Path | None) -> str:
+    if root is None:
+        return str(path)
+    try:
+        return os.path.relpath(path, root)
+    except ValueError:
+        return str(path)
+
+
+def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None, *,
+                   out: str | Path | None = None, name: str | None = None,
+                   n_per_region: int | None = None, seed: int | None = None,
+                   iterate: bool = False, max_rounds: int = 10, design_table: str = "one_pass",
+                   eval_reference: str | None = "mpc", figures: bool = True, bench: bool = True,
+                   reference_label: str | None = None) -> SensorDesign:
+    """Project ``reference`` onto ``sensors_spec`` and turn the result into hardware.
+
+    SPEC §11 + §13. ``reference`` defaults to Algorithm 1's final policy (cached).
+    Projection (``n_per_region``, ``seed``; ``iterate`` also runs the iterated projection
+    and evaluates its table), evaluation against the ideal ``eval_reference`` (h, KL, cost,
+    final distance), truth table over the codes occurring in D (others are don't-cares),
+    minimised logic (verified on every occurring code), yosys gate count, bench verdict
+    (None without iverilog) and the closed-loop re-check. ``design_table`` picks the table
+    that becomes hardware when iterating: ``"one_pass"`` (the paper's) or ``"iterated"``.
+    With ``out``, writes design.json, cell_logic.v + bench, decision diagram and circuit
+    SVGs, projection.json and the design figure there. Sensors are validated first, so a
+    bad specification computes and writes nothing.
+    """
+    from ..hardware import design_from_policy, run_testbench, synthesis_stats
+
+    t0 = time.perf_counter()
+    sensors = parse_sensors(sensors_spec, scn) if isinstance(sensors_spec, str) else \
+        parse_sensors(list(sensors_spec), scn)
+    if design_table not in ("one_pass", "iterated"):
+        raise ValueError(f"design_table must be 'one_pass' or 'iterated'; got {design_table!r}")
+    if design_table == "iterated" and not iterate:
+        raise ValueError("design_table='iterated' needs iterate=True")
+    label = reference_label or ("actuation_first" if reference is None
+                                else type(reference).__name__)
+    if reference is None:
+        reference = default_reference(scn)
+    if name is None:
+        key = sensors_spec.strip().lower() if isinstance(sensors_spec, str) else ""
+        name = key if key in NAMED_DESIGNS else ",".join(s.name for s in sensors)
+    res = project(scn, reference, sensors, n_per_region=n_per_region, seed=seed,
+                  iterate=iterate, max_rounds=max_rounds)
+    ref = ideal_reference(scn, eval_reference) if eval_reference else None
+    table = dict(res.table) if design_table == "iterated" else dict(res.history[0])
+    ev = evaluate(scn, RegionPolicy(sensors, table), name=name, reference=ref)
+    ev_it = None
+    if iterate:
+        ev_it = ev if design_table == "iterated" else evaluate(
+            scn, res.policy, name=f"{name} (iterated)", reference=ref)
+    rmap = region_map(scn, sensors)
+    codes = np.asarray(rmap.codes, dtype=np.int64)
+    logic = design_from_policy([s.name for s in sensors], codes,
+                               {int(c): int(table[int(c)]) for c in codes},
+                               range(1, scn.n_sources + 1))
+    recheck = closed_loop_recheck(scn, sensors, logic, ev, codes)
+    stats = synthesis_stats(logic)
+    passed = None
+    if bench:
+        try:
+            passed = bool(run_testbench(logic))
+        except RuntimeError:  # no iverilog here: the verdict is unknown, not a failure
+            passed = None
+    design = SensorDesign(name=name, scenario=scn, projection=res, table=table,
+                          design_table=design_table, region_map=rmap, evaluation=ev,
+                          logic=logic, gates=None if stats is None else int(stats["num_cells"]),
+                          recheck=recheck, iterated_evaluation=ev_it, bench_passed=passed,
+                          reference=label, seconds=time.perf_counter() - t0)
+    if out is not None:
+        design = replace(design, files=write_design(design, out, figures=figures))
+    return design
+
+
+def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True
+                 ) -> dict[str, Path]:
+    """Write the hardware exports, projection record and design figure into ``out``.
+
+    Returns key → written path (``design.json`` is written last: it marks a complete set).
+    """
+    from ..figures import MODE_COLORS, save_figure
+    from ..figures.sensors import design_figure
+    from ..hardware import export_design
+    from ..io import write_json
+
+    out = Path(out)
+    metrics = design.metrics(root=out)
+    projection = metrics.pop("projection")
+    for key in ("sensors", "regions", "table", "logic", "logic_by_sensor", "literals", "terms",
+                "gates"):  # design.json states these itself (gate_count, expressions, …)
+        metrics.pop(key, None)
+    paths: dict[str, Path] = {}
+    paths["projection"] = write_json(out / "projection.json", projection)
+    if figures:
+        fig = design_figure(design.scenario, design.name, design.region_map, design.table,
+                            logic=design.logic, summary=_caption(design))
+        for p in save_figure(fig, out / "design"):
+            paths[f"figure_{p.suffix[1:]}"] = p
+    paths |= export_design(design.logic, out, metrics, colors=MODE_COLORS)  # design.json last
+    return paths
+
+
+def _caption(design: SensorDesign) -> str:
+    ev = design.evaluation
+    kl = "—" if ev.kl_nats is None else f"{ev.kl_nats:.3f}"
+    h = "—" if ev.entropy_nats is None else f"{ev.entropy_nats:.3f}"
+    return (f"{design.projection.n_regions} regions, h = {h} nats, KL = {kl} nats, "
+            f"gates = {design.gates}")
+
+
+# ----------------------------------------------------------------------------------------
+# The stage of ``reproduce``
+# ----------------------------------------------------------------------------------------
+def _trend(designs: Mapping[str, SensorDesign]) -> dict:
+    """The numbers along high → medium → low (sensors removed): rises, falls or mixed."""
+    order = [n for n in ("high", "medium", "low") if n in designs]
+    out: dict[str, Any] = {"order": order}
+    for key in ("kl_nats", "entropy_nats", "mean_cost", "mean_final_distance"):
+        vals = [getattr(designs[n].evaluation, key) for n in order]
+        out[key] = vals
+        steps = [b - a for a, b in zip(vals, vals[1:], strict=False)] if None not in vals else []
+        out[f"{key}_as_sensors_removed"] = (
+            "rises" if steps and all(d > 0 for d in steps) else
+            "falls" if steps and all(d < 0 for d in steps) else "mixed")
+    if "low" in designs and "high" in designs:
+        lo, hi = designs["low"].evaluation, designs["high"].evaluation
+        out["low_worse_than_high"] = {
+            key: None if getattr(lo, key) is None or getattr(hi, key) is None
+            else bool(getattr(lo, key) > getattr(hi, key))
+            for key in ("kl_nats", "mean_cost", "mean_final_distance")}
+        out["low_simpler_than_high"] = bool(lo.entropy_nats < hi.entropy_nats)
+    return out
+
+
+def run_stage(scn: Scenario, reference_policy: Policy | None, fig_dir: Path, hw_dir: Path,
+              echo: Callable[[str], None] = print, *, iterate: bool = True,
+              max_rounds: int = 10) -> tuple[dict, dict, dict[str, list[Path]]]:
+    """The comparator library and the low / medium / high designs (paper Sec. VI).
+
+    Projects ``reference_policy`` (Algorithm 1's result; None: the cached one) onto each
+    named sensor set, one pass (the paper's design) and, with ``iterate``, the iterated
+    projection too; exports each design's hardware into ``hw_dir/<name>/``; draws Fig. 7,
+    9, 10, 11 into ``fig_dir``. Returns ``(metrics["sensors"], metrics["projections"],
+    figures)``; paths inside the metrics are relative to ``hw_dir.parent``.
+    """
+    from ..figures import save_figure
+    from ..figures.sensors import design_figure, designs_figure, sensor_library_figure
+
+    fig_dir, hw_dir = Path(fig_dir), Path(hw_dir)
+    root = hw_dir.parent
+    t0 = time.perf_counter()
+    label = "actuation_first" if reference_policy is None else "actuation_first (given)"
+    if reference_policy is None:
+        reference_policy = default_reference(scn)
+    summary = sensor_library_summary(scn)
+    summary["paper_regions"] = dict(PAPER_REGION_COUNTS)
+    echo(f"sensors: {summary['comparators']} comparators, {summary['distinct']} distinct; "
+         f"regions low/medium/high = {summary['regions']['low']}/"
+         f"{summary['regions']['medium']}/{summary['regions']['high']} "
+         f"(paper: medium 9, high 32)")
+    designs: dict[str, SensorDesign] = {}
+    for name in ("low", "medium", "high"):
+        d = project_design(scn, name, reference_policy, out=hw_dir / name, name=name,
+                           iterate=iterate, max_rounds=max_rounds, figures=False,
+                           reference_label=label)
+        designs[name] = d
+        ev = d.evaluation
+        it = d.iterated_evaluation
+        extra = "" if it is None else (
+            f"; iterated ({d.projection.rounds} rounds, "
+            f"{'converged' if d.projection.converged else 'not converged'}): "
+            f"KL = {it.kl_nats:.3f}, dist = {it.mean_final_distance:.3f}")
+        echo(f"  {name}: {d.projection.n_regions} regions, h = {ev.entropy_nats:.3f} nats, "
+             f"KL = {ev.kl_nats:.3f}, J = {ev.mean_cost:.1f}, dist = "
+             f"{ev.mean_final_distance:.3f}, gates = {d.gates}, re-check "
+             f"{'equal' if d.recheck['equal'] else 'DIFFERS'}{extra} [{d.seconds:.1f} s]")
+    projections = {n: d.metrics(root=root) for n, d in designs.items()}
+    ref_ev = evaluate(scn, reference_policy, name="reference", reference="mpc")
+    summary["reference_policy"] = ref_ev.to_dict() | {"source": label}
+    summary["trend"] = _trend(designs)
+
+    t1 = time.perf_counter()
+    figures: dict[str, list[Path]] = {}
+    med, high = parse_sensors("medium", scn), parse_sensors("high", scn)
+    figures[FIGURES["fig7"]] = save_figure(
+        sensor_library_figure(scn, med, region_map(scn, med), region_map(scn, high),
+                              equivalence_classes(scn)), fig_dir / FIGURES["fig7"])
+    for key, name in (("fig9", "low"), ("fig10", "high"), ("medium", "medium")):
+        d = designs[name]
+        stem = FIGURES[key]
+        figures[stem] = save_figure(
+            design_figure(scn, name, d.region_map, d.table, logic=d.logic,
+                          summary=_caption(d)), fig_dir / stem)
+    cols = [("reference", reference_policy, ref_ev)] + [
+        (n, designs[n].policy, designs[n].evaluation) for n in ("high", "medium", "low")]
+    figures[FIGURES["fig11"]] = save_figure(designs_figure(scn, cols), fig_dir / FIGURES["fig11"])
+    summary["seconds"] = {"designs": t1 - t0, "figures": time.perf_counter() - t1}
+    return summary, projections, figures

@@ -1,0 +1,295 @@
+"""Algorithm 2: projection of a policy onto the regions of a sensor set (SPEC §11, paper Alg. 2).
+
+For every region r of the sensor set and every candidate mode s, rollouts start inside r
+(stratified, seeded), apply s while the cell is in r and the reference policy C outside,
+and stop within δ of the goal or after ``i_max`` steps. The cost is the time to the goal
+(a run that never reaches it costs ``i_max·dt + penalty·final distance``); each region gets
+the mode of least mean cost, ties to the lowest mode. All regions × modes × starts run in one
+compiled batch, and the means are order-independent sums, so the table does not depend on
+rollout order, region order or thread count.
+
+The paper's projection is one pass against C. With ``iterate=True`` the pass is repeated
+with the projected region policy as the new outside policy (same starts) until the table
+stops changing (or repeats an earlier one, or ``max_rounds`` is reached). Every round's
+table is kept. Round k+1 also measures round k's table as a closed-loop design (its own
+mode inside each region, itself outside), so each visited table has an exact stratified
+time-to-goal cost; the result is the visited table of least such cost. Without
+convergence this is a well-defined choice where "the last table" would be arbitrary.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+
+from ..policies import Policy, RegionPolicy
+from ..scenario import Scenario
+from ..sensors import Comparator, parse_sensors, region_codes, region_map, sample_in_regions
+from ..simulate import rollout
+
+__all__ = ["ProjectionResult", "project", "candidate_modes", "stratified_starts",
+           "projection_costs"]
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    out = np.array(arr, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ProjectionResult:
+    """What Algorithm 2 found (SPEC §11). Arrays are read-only; equality is identity.
+
+    ``codes`` are the regions (occurring codes of ``sensors`` in D, sorted); ``cost[k, m]`` is
+    the mean time-to-goal cost of region ``codes[k]`` under candidate ``modes[m]`` in the last
+    round (NaN for a region without starts); ``table`` maps every code to its mode.
+    ``history`` holds each round's table (``history[0]`` is the paper's one-pass projection)
+    and ``round_costs`` each round's cost matrix; ``rounds`` counts the passes run.
+    ``table_costs[k]`` is the closed-loop time-to-goal cost of ``history[k]`` as a design
+    (mean over all starts). ``table`` is the visited table of least such cost (round
+    ``chosen_round``, 1-based; always round 1 for one pass), and ``cost`` that round's
+    matrix. ``converged`` is True when the last pass reproduced the previous table
+    (iterated projection only; a cycle or ``max_rounds`` ends it with False).
+    """
+
+    sensors: tuple[Comparator, ...]
+    modes: tuple[int, ...]
+    codes: np.ndarray
+    cost: np.ndarray
+    table: Mapping[int, int]
+    counts: np.ndarray
+    rounds: int
+    converged: bool
+    history: tuple[Mapping[int, int], ...]
+    table_costs: tuple[float, ...]
+    chosen_round: int
+    round_costs: tuple[np.ndarray, ...] = field(repr=False)
+    n_per_region: int = 0
+    seed: int = 0
+    delta: float = 0.1
+    i_max: int = 1000
+    penalty: float = 100.0
+    iterate: bool = False
+
+    @property
+    def policy(self) -> RegionPolicy:
+        """The projected design as a region policy (unlisted codes get σ0)."""
+        return RegionPolicy(self.sensors, dict(self.table))
+
+    @property
+    def one_pass(self) -> Mapping[int, int]:
+        """The paper's single-pass table (round 1)."""
+        return self.history[0]
+
+    @property
+    def sensor_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.sensors)
+
+    @property
+    def n_regions(self) -> int:
+        return int(self.codes.shape[0])
+
+    def best_cost(self) -> np.ndarray:
+        """Mean cost of each region's chosen mode (last round)."""
+        col = {m: k for k, m in enumerate(self.modes)}
+        idx = np.array([col[self.table[int(c)]] for c in self.codes], dtype=np.int64)
+        return self.cost[np.arange(self.n_regions), idx] if self.n_regions else np.zeros(0)
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary: sensors, modes, table (string codes), rounds, per-round tables."""
+        return {
+            "sensors": list(self.sensor_names),
+            "modes": list(self.modes),
+            "regions": self.n_regions,
+            "table": {str(int(c)): int(self.table[int(c)]) for c in self.codes},
+            "one_pass_table": {str(int(c)): int(self.one_pass[int(c)]) for c in self.codes},
+            "rounds": self.rounds,
+            "converged": self.converged,
+            "chosen_round": self.chosen_round,
+            "table_costs": list(self.table_costs),
+            "iterate": self.iterate,
+            "changed_by_iteration": sum(int(self.one_pass[int(c)] != self.table[int(c)])
+                                        for c in self.codes),
+            "n_per_region": self.n_per_region,
+            "seed": self.seed,
+            "delta": self.delta,
+            "i_max": self.i_max,
+            "penalty": self.penalty,
+            "cost": [[None if not np.isfinite(v) else float(v) for v in row]
+                     for row in self.cost],
+        }
+
+
+def candidate_modes(scn: Scenario, modes: Sequence[int] | None) -> tuple[int, ...]:
+    """Sorted unique candidate modes with σ0 always included (SPEC §11)."""
+    if modes is None:
+        modes = range(scn.n_sources + 1)
+    out = sorted({0, *(int(m) for m in modes)})
+    bad = [m for m in out if not 0 <= m <= scn.n_sources]
+    if bad:
+        raise ValueError(f"modes must be in 0..{scn.n_sources}; got {bad}")
+    return tuple(out)
+
+
+def stratified_starts(scn: Scenario, sensors: Sequence[Comparator], n_per_region: int,
+                      seed: int) -> np.ndarray:
+    """``n_per_region`` starts at rest inside each region of ``sensors``, seeded (SPEC §11).
+
+    Exact uniform sampling in each convex cell of the clipped arrangement (the outcome of
+    per-region rejection sampling, without rejections). Returns states (R·N, 4).
+    """
+    xy, _ = sample_in_regions(region_map(scn, sensors), n_per_region, seed)
+    starts = np.zeros((xy.shape[0], 4))
+    starts[:, :2] = xy
+    return starts
+
+
+def _group_means(values: np.ndarray, group: np.ndarray, n_groups: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of ``values`` per group, summed in sorted-value order (order independent)."""
+    order = np.lexsort((values, group))
+    g, v = group[order], values[order]
+    counts = np.bincount(g, minlength=n_groups)
+    sums = np.zeros(n_groups)
+    if v.size:
+        first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+        sums[g[first]] = np.add.reduceat(v, first)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        means = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+    return means, counts
+
+
+def projection_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
+                     modes: Sequence[int], starts: np.ndarray, codes: np.ndarray, *,
+                     delta: float = 0.1, i_max: int = 1000, penalty: float = 100.0
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Mean time-to-goal cost per (region, mode) and starts per region: one rollout call.
+
+    Every start is run once per mode, holding that mode while in its own start region and
+    ``outside`` elsewhere (the inner loop of Alg. 2). Returns ``cost`` (R, S) with NaN where
+    a region has no starts, and ``counts`` (R,).
+    """
+    starts = np.asarray(starts, dtype=np.float64).reshape(-1, 4)
+    codes = np.asarray(codes, dtype=np.int64)
+    modes_arr = np.asarray(modes, dtype=np.int64)
+    n, n_modes = len(starts), len(modes_arr)
+    start_codes = region_codes(starts[:, :2], scn, sensors)
+    region = np.searchsorted(codes, start_codes)
+    region_c = np.minimum(region, max(len(codes) - 1, 0))
+    known = (len(codes) > 0) & (codes[region_c] == start_codes)
+    if not np.all(known):
+        raise ValueError("some starts lie in no listed region (codes must cover them)")
+    # batch layout: mode-major blocks of all starts, so one call covers regions × modes × starts
+    batch = np.tile(starts, (n_modes, 1))
+    b_codes = np.tile(start_codes, n_modes)
+    b_modes = np.repeat(modes_arr, n)
+    res = rollout(scn, outside, batch, steps=i_max, goal_delta=delta, penalty=penalty,
+                  inside=(tuple(sensors), b_codes, b_modes))
+    group = np.tile(region_c, n_modes) * n_modes + np.repeat(np.arange(n_modes), n)
+    means, counts = _group_means(res.cost, group, len(codes) * n_modes)
+    return means.reshape(len(codes), n_modes), counts.reshape(len(codes), n_modes)[:, 0]
+
+
+def _argmin_table(codes: np.ndarray, modes: tuple[int, ...], cost: np.ndarray) -> dict[int, int]:
+    """Mode of least mean cost per region; ties and regions without starts → lowest mode."""
+    filled = np.where(np.isnan(cost), np.inf, cost)
+    best = np.argmin(filled, axis=1)  # first minimum = lowest mode (modes are sorted)
+    return {int(c): int(modes[b]) for c, b in zip(codes, best, strict=True)}
+
+
+def project(scn: Scenario, reference: Policy, sensors: str | Sequence[str | Comparator],
+            modes: Sequence[int] | None = None, *, n_per_region: int | None = None,
+            seed: int | None = None, delta: float = 0.1, i_max: int = 1000,
+            penalty: float = 100.0, iterate: bool = False, max_rounds: int = 10,
+            starts: np.ndarray | None = None) -> ProjectionResult:
+    """Project ``reference`` onto the regions of ``sensors`` with candidate ``modes`` (Alg. 2).
+
+    SPEC §11. ``sensors`` is a design name, a list like ``"1/2,3/6"`` or Comparators;
+    ``modes`` defaults to every mode 0..n (σ0 is always added). Starts: ``n_per_region``
+    (default ``scn.montecarlo.n_projection``) per region, stratified and seeded with
+    ``seed`` (default ``scn.seeds.projection``); or explicit ``starts`` (n, 2 or 4), each
+    assigned to the region it lies in. ``iterate`` repeats the pass with the projected
+    policy outside until the table repeats (at most ``max_rounds`` rounds, same starts).
+    """
+    sens = parse_sensors(sensors, scn) if isinstance(sensors, str) else parse_sensors(
+        list(sensors), scn)
+    cand = candidate_modes(scn, modes)
+    if delta <= 0 or not np.isfinite(delta):
+        raise ValueError(f"delta must be a positive distance; got {delta}")
+    if i_max <= 0:
+        raise ValueError(f"i_max must be a positive step count; got {i_max}")
+    if max_rounds <= 0:
+        raise ValueError(f"max_rounds must be positive; got {max_rounds}")
+    n_per_region = scn.montecarlo.n_projection if n_per_region is None else int(n_per_region)
+    seed = scn.seeds.projection if seed is None else int(seed)
+    if n_per_region <= 0:
+        raise ValueError(f"n_per_region must be a positive count; got {n_per_region}")
+    codes = np.asarray(region_map(scn, sens).codes, dtype=np.int64)
+    if starts is None:
+        s = stratified_starts(scn, sens, n_per_region, seed)
+    else:
+        s = np.asarray(starts, dtype=np.float64)
+        if s.ndim != 2 or s.shape[1] not in (2, 4):
+            raise ValueError(f"starts must have shape (n, 2) or (n, 4); got {s.shape}")
+        if len(s) == 0:
+            raise ValueError("starts is empty: give at least one start")
+        if s.shape[1] == 2:
+            s = np.column_stack([s, np.zeros((len(s), 2))])
+        # a start outside D (or on a boundary) may read a code that is not a region of D
+        extra = np.setdiff1d(region_codes(s[:, :2], scn, sens), codes)
+        codes = np.union1d(codes, extra).astype(np.int64)
+
+    tables: list[dict[int, int]] = []
+    costs: list[np.ndarray] = []
+    own: list[float] = []  # closed-loop time-to-goal cost of tables[k], known after round k+1
+    outside: Policy = reference
+    counts = np.zeros(len(codes), np.int64)
+    converged = False
+    for _ in range(max_rounds if iterate else 1):
+        cost, counts = projection_costs(scn, outside, sens, cand, s, codes, delta=delta,
+                                        i_max=i_max, penalty=penalty)
+        if tables:  # inside r the previous table's own mode, outside the previous table
+            own.append(_own_cost(cost, counts, codes, cand, tables[-1]))
+        table = _argmin_table(codes, cand, cost)
+        repeat = table in tables
+        converged = bool(tables) and table == tables[-1]
+        tables.append(table)
+        costs.append(_frozen(cost))
+        if repeat:  # settled (same as last round) or cycling (an earlier round): stop
+            break
+        outside = RegionPolicy(sens, table)
+    if tables[-1] in tables[:-1]:
+        own.append(own[tables.index(tables[-1])])
+    else:  # one closed-loop pass of the last table from the same starts
+        own.append(_policy_cost(scn, RegionPolicy(sens, tables[-1]), s, delta=delta,
+                                i_max=i_max, penalty=penalty))
+    best = int(np.argmin(own))  # first minimum: the earliest round among equals
+    return ProjectionResult(
+        sensors=sens, modes=cand, codes=_frozen(codes), cost=costs[best],
+        table=MappingProxyType(dict(tables[best])), counts=_frozen(counts),
+        rounds=len(costs), converged=converged, chosen_round=best + 1,
+        history=tuple(MappingProxyType(dict(t)) for t in tables),
+        table_costs=tuple(float(v) for v in own), round_costs=tuple(costs),
+        n_per_region=n_per_region if starts is None else 0, seed=seed, delta=float(delta),
+        i_max=int(i_max), penalty=float(penalty), iterate=bool(iterate))
+
+
+def _own_cost(cost: np.ndarray, counts: np.ndarray, codes: np.ndarray, modes: tuple[int, ...],
+              table: Mapping[int, int]) -> float:
+    """Mean over all starts of the cost of each region's own mode in ``table``."""
+    col = {m: k for k, m in enumerate(modes)}
+    idx = np.array([col[table[int(c)]] for c in codes], dtype=np.int64)
+    per_region = cost[np.arange(len(codes)), idx]
+    ok = counts > 0
+    return float((per_region[ok] * counts[ok]).sum() / counts[ok].sum())
+
+
+def _policy_cost(scn: Scenario, policy: Policy, starts: np.ndarray, *, delta: float,
+                 i_max: int, penalty: float) -> float:
+    """Mean time-to-goal cost of ``policy`` from ``starts`` (summed in sorted order)."""
+    res = rollout(scn, policy, starts, steps=i_max, goal_delta=delta, penalty=penalty)
+    return float(np.sort(res.cost).sum() / len(res.cost))

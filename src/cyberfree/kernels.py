@@ -421,6 +421,8 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
                     if nlive == 0:
                         break
                 for lane in range(m):
+                    if not live[lane]:
+                        continue  # finished in goal mode: nothing to choose
                     h = hold[i0 + lane]
                     if k < nhold and h >= 0:
                         acc[lane] = h

@@ -103,13 +103,13 @@ class _Progress:
 
 def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None]) -> Reproduction:
     from .report import write_report
-    from .stages import actuation_first
+    from .stages import actuation_first, sensors
 
     timing: dict[str, float] = {}
     metrics: dict = {"scenario": scn.name, "fingerprint": scn.fingerprint}
     figures: dict[str, list[Path]] = {}
     fig_dir = work / "figures"
-    progress = _Progress(echo, 2)
+    progress = _Progress(echo, 3)
 
     def timed(name: str, fn, *args, **kwargs):
         t = time.perf_counter()
@@ -123,9 +123,15 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None]) -> Repro
     figures |= figs
 
     progress.start("actuation first")
-    af_metrics, figs, _af_result = timed("actuation_first", actuation_first.run_stage, scn,
+    af_metrics, figs, af_result = timed("actuation_first", actuation_first.run_stage, scn,
                                          fig_dir, progress, progress=progress)
     metrics["actuation_first"] = af_metrics
+    figures |= figs
+
+    progress.start("sensors: library, projections, hardware")
+    metrics["sensors"], metrics["projections"], figs = timed(
+        "sensors", sensors.run_stage, scn, af_result.final, fig_dir, work / "hardware",
+        progress)
     figures |= figs
 
     metrics["timing"] = timing

@@ -133,12 +133,14 @@ def design() -> None:
 
 # Each command lives in its own module; the groups above own the names.
 from .actuation_first import command as _actuation_first  # noqa: E402
+from .sensing_first import command as _sensing_first  # noqa: E402
 from .sensors import project_command as _project_sensors  # noqa: E402
 from .sensors import sensors_command as _sensors  # noqa: E402
 
 main.add_command(_sensors)
 design.add_command(_actuation_first)
 design.add_command(_project_sensors)
+design.add_command(_sensing_first)
 
 
 if __name__ == "__main__":  # pragma: no cover

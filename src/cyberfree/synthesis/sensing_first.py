@@ -1,0 +1,680 @@
+"""Sensing first: continuous actuation per sensed region, then projection onto actuators.
+
+SPEC §12, paper Sec. VII-VIII. The sensors are fixed (by default every distinct comparator
+of the library); each sensed region gets an imaginary chemical source placed anywhere in
+the workspace. The locations are found by coordinate sweeps: every region starts pointing
+at the goal; in a sweep each region in turn takes the location that minimises the mean
+episode cost of seeded rollouts starting inside it, the other regions held fixed; the
+sweeps stop when no location moves more than ``tol``. The search over one region's
+location is batched: all candidate locations of a round are scored by one compiled,
+parallel call (:func:`region_location_costs`, a lockstep kernel built from the shared
+dynamics helpers of :mod:`cyberfree.kernels`, bit-identical to
+:func:`cyberfree.simulate.rollout`).
+
+The continuous policy is then projected (Algorithm 2, :mod:`cyberfree.synthesis.projection`)
+onto actuator subsets of the library, σ0 always included, and every design is evaluated
+against the continuous-actuation MPC (SPEC §3, §8).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+
+from .. import kernels as K
+from ..metrics import Evaluation, evaluate
+from ..policies import ContinuousRegionPolicy, RegionPolicy
+from ..scenario import Scenario
+from ..sensors import (
+    Comparator,
+    RegionMap,
+    distinct_comparators,
+    region_map,
+    sample_in_regions,
+    sensor_pairs,
+)
+
+__all__ = [
+    "ActuatorError",
+    "DEFAULT_ACTUATORS",
+    "SensingFirstSynthesis",
+    "SensingFirstProjection",
+    "SensingFirstResult",
+    "LocationSearch",
+    "continuous_region_policy",
+    "region_location_costs",
+    "search_location",
+    "parse_actuators",
+    "subset_name",
+    "sensing_first",
+]
+
+#: the paper's three actuator subsets (Fig. 13 right, Fig. 14)
+DEFAULT_ACTUATORS: tuple[str, ...] = ("1,2,3,4,5,6", "1,2,3", "1,4")
+
+_IDS_RE = re.compile(r"^\s*\d+\s*(,\s*\d+\s*)*$")
+
+
+class ActuatorError(ValueError):
+    """An actuator subset that breaks a rule; the message names the item and the rule."""
+
+
+# ----------------------------------------------------------------------------------------
+# Actuator subsets
+# ----------------------------------------------------------------------------------------
+def subset_name(subset: Sequence[int]) -> str:
+    """Canonical name of an actuator subset: sorted ids joined by commas, e.g. ``"1,4"``."""
+    return ",".join(str(int(a)) for a in subset)
+
+
+def parse_actuators(spec: str | Sequence[str | Sequence[int]],
+                    scn: Scenario) -> tuple[tuple[int, ...], ...]:
+    """Actuator subsets from ``"1,2,3;1,4"`` or a sequence of such items (SPEC §12).
+
+    Each subset is a comma-separated list of source ids 1..n (σ0 is implied and never
+    written); subsets are separated by ``;``. Ids are sorted within a subset; duplicate
+    subsets are dropped keeping the first. Raises :class:`ActuatorError` for an empty
+    spec or subset, a malformed item ("1-2", "a"), an unknown id, or an id listed twice
+    in one subset.
+    """
+    n = scn.n_sources
+    if isinstance(spec, str):
+        if not spec.strip():
+            raise ActuatorError("actuator list is empty: give subsets like '1,2,3;1,4'")
+        items: list[Any] = spec.split(";")
+    else:
+        items = list(spec)
+        if not items:
+            raise ActuatorError("actuator list is empty: give subsets like '1,2,3;1,4'")
+    out: list[tuple[int, ...]] = []
+    for item in items:
+        if isinstance(item, str):
+            text = item.strip()
+            if not text:
+                raise ActuatorError("actuator list has an empty subset (check for a stray ';')")
+            if not _IDS_RE.match(text):
+                raise ActuatorError(
+                    f"actuator subset '{text}' is malformed: write source ids separated by "
+                    "commas, subsets by ';', e.g. '1,2,3;1,4'")
+            ids = [int(v) for v in text.split(",")]
+            label = text
+        else:
+            try:
+                ids = [int(v) for v in item]
+            except (TypeError, ValueError):
+                raise ActuatorError(f"actuator subset {item!r} is not a list of source ids") \
+                    from None
+            label = subset_name(ids)
+            if not ids:
+                raise ActuatorError("actuator list has an empty subset")
+        for a in ids:
+            if not 1 <= a <= n:
+                raise ActuatorError(f"actuator subset '{label}' names unknown source {a}; "
+                                    f"source ids are 1..{n} (σ0 is always included)")
+        if len(set(ids)) != len(ids):
+            raise ActuatorError(f"actuator subset '{label}' lists a source twice")
+        subset = tuple(sorted(ids))
+        if subset not in out:
+            out.append(subset)
+    return tuple(out)
+
+
+# ----------------------------------------------------------------------------------------
+# Batched evaluation of candidate locations for one region
+# ----------------------------------------------------------------------------------------
+def _policy(sensors: tuple[Comparator, ...], codes: np.ndarray,
+            xy: np.ndarray) -> ContinuousRegionPolicy:
+    return ContinuousRegionPolicy(sensors, {int(c): (float(p[0]), float(p[1]))
+                                            for c, p in zip(codes, xy, strict=True)})
+
+
+#: lanes advanced in lockstep by the candidate kernel; wider than the shared kernel's block
+#: because its passes are branch-light (64 lanes measured ~1.6x faster than 16 here)
+LANES = 64
+
+
+@njit(cache=True, parallel=True)
+def _candidate_costs(starts, cand, code_r, table, acts, used, col, steps, dt, vmax, eps2,
+                     goal, Q, P1):
+    """Episode cost of every (candidate, start) pair, shape (K, N) (SPEC §2 cost).
+
+    Trajectory (k, i) starts at ``starts[i]`` and follows the region policy ``table`` /
+    ``acts`` except that, while its region code is ``code_r``, it is attracted to
+    ``cand[k]``. The K·N trajectories, candidate-major, advance in lockstep blocks of
+    ``LANES`` with structure-of-arrays passes (distances, code bits, target, step);
+    ``prange`` runs over blocks and every trajectory is independent of the others, so the
+    result does not depend on the thread count. Region codes use the same distance
+    expression and clamp as :func:`cyberfree.kernels._code`, and the step and cost are
+    ``kernels._step`` and ``kernels._quad``: costs equal :func:`cyberfree.simulate.rollout`'s
+    bit for bit.
+    """
+    n = starts.shape[0]
+    nk = cand.shape[0]
+    total = n * nk
+    nu = used.shape[0]
+    ns = col.shape[0]
+    B = LANES
+    nblocks = (total + B - 1) // B
+    out = np.empty(total)
+    g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
+    for blk in prange(nblocks):
+        t0 = blk * B
+        m = min(B, total - t0)
+        xs = np.empty(B)
+        ys = np.empty(B)
+        vxs = np.empty(B)
+        vys = np.empty(B)
+        cxs = np.empty(B)
+        cys = np.empty(B)
+        Js = np.zeros(B)
+        tx = np.empty(B)
+        ty = np.empty(B)
+        tw = np.empty(B)
+        codes = np.empty(B, np.int64)
+        d2 = np.empty((nu, B))
+        for lane in range(B):
+            t = t0 + min(lane, m - 1)  # pad a short last block with copies; dropped below
+            k = t // n
+            i = t - k * n
+            xs[lane] = starts[i, 0]
+            ys[lane] = starts[i, 1]
+            vxs[lane] = starts[i, 2]
+            vys[lane] = starts[i, 3]
+            cxs[lane] = cand[k, 0]
+            cys[lane] = cand[k, 1]
+        for _ in range(steps):
+            for u in range(nu):
+                ux = used[u, 0]
+                uy = used[u, 1]
+                for lane in range(B):
+                    d2[u, lane] = max((xs[lane] - ux) ** 2 + (ys[lane] - uy) ** 2, eps2)
+            for lane in range(B):
+                codes[lane] = 0
+            for q in range(ns):
+                c0 = col[q, 0]
+                c1 = col[q, 1]
+                bit = np.int64(1) << q
+                for lane in range(B):
+                    if d2[c0, lane] < d2[c1, lane]:
+                        codes[lane] |= bit
+            for lane in range(B):
+                code = codes[lane]
+                a = table[code]
+                if code == code_r:
+                    tx[lane] = cxs[lane]
+                    ty[lane] = cys[lane]
+                    tw[lane] = 1.0
+                else:
+                    tx[lane] = acts[a, 0]
+                    ty[lane] = acts[a, 1]
+                    tw[lane] = acts[a, 2]
+            for lane in range(B):
+                x = xs[lane]
+                y = ys[lane]
+                dx = tx[lane] - x
+                dy = ty[lane] - y
+                inv = tw[lane] / max(dx * dx + dy * dy, eps2)
+                ax = inv * K._sign(dx)
+                ay = inv * K._sign(dy)
+                x, y, vx, vy = K._step(x, y, vxs[lane], vys[lane], ax, ay, dt, vmax)
+                xs[lane] = x
+                ys[lane] = y
+                vxs[lane] = vx
+                vys[lane] = vy
+                Js[lane] += dt * K._quad(Q, x - g0, y - g1, vx - g2, vy - g3)
+        for lane in range(m):
+            out[t0 + lane] = Js[lane] + K._quad(
+                P1, xs[lane] - g0, ys[lane] - g1, vxs[lane] - g2, vys[lane] - g3)
+    return out.reshape(nk, n)
+
+
+def _sensor_geometry(scn: Scenario, sensors: Sequence[Comparator]):
+    pairs = sensor_pairs(sensors)
+    used_ids = np.unique(pairs)
+    used = np.ascontiguousarray(scn.source_xy[used_ids])
+    col = np.ascontiguousarray(np.searchsorted(used_ids, pairs).astype(np.int64))
+    return used, col
+
+
+def region_location_costs(scn: Scenario, policy: ContinuousRegionPolicy, code: int,
+                          starts: np.ndarray, candidates: np.ndarray, *,
+                          per_start: bool = False) -> np.ndarray:
+    """Mean episode cost of ``starts`` for each candidate location of region ``code``.
+
+    Candidate k is the policy with region ``code``'s source moved to ``candidates[k]``,
+    everything else unchanged. All K × N trajectories run in one compiled, parallel call,
+    with the same dynamics, region codes and cost as :func:`cyberfree.simulate.rollout`
+    (bit for bit). Fixed horizon tf, cost ``Σ dt·ℓ + m`` (SPEC §2). Returns shape (K,),
+    or (K, N) per-start costs with ``per_start=True``.
+    """
+    starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 4))
+    cand = np.ascontiguousarray(np.asarray(candidates, dtype=np.float64).reshape(-1, 2))
+    if len(starts) == 0 or len(cand) == 0:
+        raise ValueError("need at least one start and one candidate location")
+    plan = policy.plan(scn)
+    used, col = _sensor_geometry(scn, policy.sensors)
+    costs = _candidate_costs(starts, cand, np.int64(code), plan.table.astype(np.int64),
+                             np.ascontiguousarray(plan.acts), used, col, scn.steps,
+                             float(scn.dt), float(scn.dynamics.vmax),
+                             float(scn.dynamics.eps) ** 2, scn.goal_state, scn.Q, scn.P1)
+    return costs if per_start else costs.mean(axis=1)
+
+
+def _lattice(bounds: np.ndarray, spacing: float) -> np.ndarray:
+    (x0, x1), (y0, y1) = bounds
+    nx = max(1, int(np.floor((x1 - x0) / spacing + 1e-9)))
+    ny = max(1, int(np.floor((y1 - y0) / spacing + 1e-9)))
+    xs = np.linspace(x0, x1, nx + 1)
+    ys = np.linspace(y0, y1, ny + 1)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    return np.column_stack([gx.ravel(), gy.ravel()])
+
+
+def _neighbours(centre: np.ndarray, step: float, bounds: np.ndarray) -> np.ndarray:
+    """The 8 compass points at ``step`` around ``centre``, clipped to D, centre dropped."""
+    off = np.array([[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1, 1]])
+    pts = centre + step * off
+    pts[:, 0] = np.clip(pts[:, 0], *bounds[0])
+    pts[:, 1] = np.clip(pts[:, 1], *bounds[1])
+    keep = np.any(pts != centre, axis=1)
+    _, first = np.unique(pts[keep], axis=0, return_index=True)
+    return pts[keep][np.sort(first)]
+
+
+@dataclass(frozen=True)
+class LocationSearch:
+    """Outcome of :func:`search_location`: best point, its cost, the start's cost."""
+
+    best: tuple[float, float]
+    cost: float
+    start_cost: float
+    evaluations: int
+
+
+def search_location(cost: Callable[[np.ndarray], np.ndarray], start: Sequence[float],
+                    bounds: np.ndarray, *, lattice: np.ndarray | None = None,
+                    step: float = 0.25, min_step: float = 0.25 / 32,
+                    max_rounds: int = 200) -> LocationSearch:
+    """Minimise a batched cost over points of the box ``bounds`` (SPEC §12 search).
+
+    ``cost(points (K, 2)) -> (K,)`` is called once per round with every candidate of the
+    round. First ``start`` and the ``lattice`` points (if any) are scored together and the
+    cheapest kept (ties keep the earlier point, so ``start`` wins a tie). Then a compass
+    pattern search: score the 8 neighbours at ``step``; move to the cheapest if it is
+    strictly cheaper, else halve ``step``; stop below ``min_step``. Deterministic.
+    """
+    bounds = np.asarray(bounds, dtype=np.float64)
+    cur = np.asarray(start, dtype=np.float64).reshape(2)
+    cand = cur[None, :] if lattice is None else np.vstack([cur, np.asarray(lattice)])
+    c = np.asarray(cost(cand), dtype=np.float64)
+    evaluations = len(cand)
+    start_cost = float(c[0])
+    k = int(np.argmin(c))
+    best, best_cost = cand[k].copy(), float(c[k])
+    rounds = 0
+    while step >= min_step and rounds < max_rounds:
+        rounds += 1
+        nb = _neighbours(best, step, bounds)
+        if len(nb) == 0:
+            step /= 2.0
+            continue
+        c = np.asarray(cost(nb), dtype=np.float64)
+        evaluations += len(nb)
+        k = int(np.argmin(c))
+        if c[k] < best_cost:
+            best, best_cost = nb[k].copy(), float(c[k])
+        else:
+            step /= 2.0
+    return LocationSearch(best=(float(best[0]), float(best[1])), cost=best_cost,
+                          start_cost=start_cost, evaluations=evaluations)
+
+
+# ----------------------------------------------------------------------------------------
+# The continuous region policy
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class SensingFirstSynthesis:
+    """A continuous region policy and how it was found (SPEC §12).
+
+    ``locations``: region code → source location; ``region_costs``: code → mean episode
+    cost of that region's starts at the end; ``history[s]``: mean episode cost over all
+    stratified starts after sweep s (``history[0]``: every region at the goal);
+    ``moves[s - 1]``: the largest location change in sweep s.
+    """
+
+    sensors: tuple[Comparator, ...]
+    regions: RegionMap = field(repr=False)
+    locations: Mapping[int, tuple[float, float]]
+    region_costs: Mapping[int, float]
+    sweeps: int
+    converged: bool
+    history: tuple[float, ...]
+    moves: tuple[float, ...]
+    n_per_region: int
+    seed: int
+    lattice: float
+    tol: float
+
+    @property
+    def policy(self) -> ContinuousRegionPolicy:
+        return ContinuousRegionPolicy(self.sensors, dict(self.locations))
+
+    @property
+    def n_regions(self) -> int:
+        return self.regions.n_regions
+
+    def to_dict(self) -> dict:
+        return {"sensors": [s.name for s in self.sensors], "regions": self.n_regions,
+                "locations": {str(c): [float(x), float(y)]
+                              for c, (x, y) in sorted(self.locations.items())},
+                "sweeps": self.sweeps, "converged": self.converged,
+                "history": list(self.history), "moves": list(self.moves),
+                "n_per_region": self.n_per_region, "seed": self.seed,
+                "lattice": self.lattice, "tol": self.tol}
+
+
+def continuous_region_policy(
+    scn: Scenario,
+    sensors: Sequence[Comparator] | None = None,
+    *,
+    n_per_region: int | None = None,
+    seed: int | None = None,
+    lattice: float = 0.5,
+    min_step: float | None = None,
+    tol: float = 1e-3,
+    max_sweeps: int = 10,
+    lattice_every_sweep: bool = False,
+    local_step: float | None = None,
+    initial: Mapping[int, tuple[float, float]] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> SensingFirstSynthesis:
+    """Choose a source location per sensed region by coordinate sweeps (SPEC §12, Sec. VII).
+
+    ``sensors`` default to every distinct comparator. Each region's starts are
+    ``n_per_region`` (default ``montecarlo.n_projection``) seeded points drawn uniformly
+    inside it (default seed ``seeds.sensing_first``), at rest; the same starts serve every
+    sweep (common random numbers). Every region starts at the goal (or at ``initial``).
+    In a sweep, regions in code order each take the location that minimises the mean
+    episode cost of their own starts, the others held fixed (:func:`search_location`):
+    the first sweep scores a lattice of ``lattice`` spacing over D plus the current
+    location, then refines by compass search from step ``lattice/2`` down to ``min_step``
+    (default ``lattice/64``); later sweeps refine from the current location only, from step
+    ``local_step`` (default ``lattice/8``; the search can still walk any distance),
+    unless ``lattice_every_sweep``. A region moves only when strictly cheaper. Sweeps stop when
+    no location moves more than ``tol`` or after ``max_sweeps``. Every candidate batch is
+    one compiled, parallel call (:func:`region_location_costs`); deterministic.
+    """
+    sensors = tuple(distinct_comparators(scn) if sensors is None else sensors)
+    if not sensors:
+        raise ValueError("sensing first needs at least one sensor")
+    n_per_region = scn.montecarlo.n_projection if n_per_region is None else int(n_per_region)
+    seed = scn.seeds.sensing_first if seed is None else int(seed)
+    min_step = lattice / 64.0 if min_step is None else float(min_step)
+    local_step = lattice / 8.0 if local_step is None else float(local_step)
+    if n_per_region <= 0:
+        raise ValueError(f"n_per_region must be a positive count; got {n_per_region}")
+    if not (lattice > 0 and min_step > 0 and local_step > 0 and tol >= 0 and max_sweeps >= 1):
+        raise ValueError("need lattice, min_step, local_step > 0, tol >= 0, max_sweeps >= 1")
+    rmap = region_map(scn, sensors)
+    codes = np.asarray(rmap.codes, dtype=np.int64)
+    nreg = len(codes)
+    pos, idx = sample_in_regions(rmap, n_per_region, seed)
+    starts = np.zeros((len(pos), 4))
+    starts[:, :2] = pos
+    per_region = [np.ascontiguousarray(starts[idx == r]) for r in range(nreg)]
+    bounds = scn.bounds
+    xy = np.tile(scn.goal_state[:2], (nreg, 1))
+    for r, c in enumerate(codes):
+        if initial is not None and int(c) in initial:
+            xy[r] = np.clip(initial[int(c)], bounds[:, 0], bounds[:, 1])
+    coarse = _lattice(bounds, lattice)
+    say = progress or (lambda _msg: None)
+
+    def region_costs(loc: np.ndarray) -> np.ndarray:
+        pol = _policy(sensors, codes, loc)
+        return np.array([region_location_costs(scn, pol, int(codes[r]), per_region[r],
+                                               loc[r:r + 1])[0] for r in range(nreg)])
+
+    region_cost = region_costs(xy)
+    history = [float(region_cost.mean())]
+    moves: list[float] = []
+    say(f"sensing first: {nreg} regions x {n_per_region} starts; every region at the goal: "
+        f"mean cost {history[0]:.3f}")
+    converged = False
+    sweeps = 0
+    for sweep in range(1, max_sweeps + 1):
+        sweeps = sweep
+        largest = 0.0
+        evaluations = 0
+        for r in range(nreg):
+            pol = _policy(sensors, codes, xy)
+            code = int(codes[r])
+
+            def cost(points, pol=pol, code=code, r=r):
+                return region_location_costs(scn, pol, code, per_region[r], points)
+
+            full = sweep == 1 or lattice_every_sweep
+            found = search_location(cost, xy[r], bounds, lattice=coarse if full else None,
+                                    step=lattice / 2.0 if full else local_step,
+                                    min_step=min_step)
+            evaluations += found.evaluations
+            if found.cost < found.start_cost:
+                largest = max(largest, float(np.hypot(*(np.asarray(found.best) - xy[r]))))
+                xy[r] = found.best
+        region_cost = region_costs(xy)
+        history.append(float(region_cost.mean()))
+        moves.append(largest)
+        say(f"  sweep {sweep}: mean cost {history[-1]:.3f}, largest move {largest:.4f} "
+            f"({evaluations} candidate locations)")
+        if largest <= tol:
+            converged = True
+            break
+    return SensingFirstSynthesis(
+        sensors=sensors, regions=rmap,
+        locations=MappingProxyType({int(c): (float(p[0]), float(p[1]))
+                                    for c, p in zip(codes, xy, strict=True)}),
+        region_costs=MappingProxyType({int(c): float(v)
+                                       for c, v in zip(codes, region_cost, strict=True)}),
+        sweeps=sweeps, converged=converged, history=tuple(history), moves=tuple(moves),
+        n_per_region=n_per_region, seed=seed, lattice=float(lattice), tol=float(tol))
+
+
+# ----------------------------------------------------------------------------------------
+# Projection onto actuator subsets (Sec. VIII)
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class SensingFirstProjection:
+    """One projected design (SPEC §12): actuator subset, region table, evaluation, logic.
+
+    ``projection`` is Algorithm 2's :class:`~cyberfree.synthesis.projection.ProjectionResult`
+    (reference: the continuous region policy; modes ``{0} ∪ subset``); ``evaluation`` the
+    design scored against the continuous-actuation MPC; ``logic`` the minimised
+    :class:`~cyberfree.hardware.LogicDesign`; ``gates`` the yosys/abc gate count (None
+    without yosys); ``bench_passed`` the verdict of the generated Verilog test bench under
+    iverilog (None without it); ``files`` the hardware export (empty when not exported).
+    """
+
+    subset: tuple[int, ...]
+    projection: Any = field(repr=False)
+    evaluation: Evaluation = field(repr=False)
+    logic: Any = field(repr=False)
+    gates: int | None = None
+    bench_passed: bool | None = None
+    files: Mapping[str, Path] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return subset_name(self.subset)
+
+    @property
+    def table(self) -> Mapping[int, int]:
+        return self.projection.table
+
+    @property
+    def policy(self) -> RegionPolicy:
+        return self.projection.policy
+
+    def to_dict(self) -> dict:
+        """The CLI's per-projection record (table, h, KL, cost, final distance, gates)."""
+        ev = self.evaluation
+        return {"actuators": list(self.subset), "modes": list(self.projection.modes),
+                "table": {str(c): int(m) for c, m in sorted(self.table.items())},
+                "entropy_nats": ev.entropy_nats, "kl_nats": ev.kl_nats,
+                "mean_cost": ev.mean_cost, "mean_final_distance": ev.mean_final_distance,
+                "nodes": None if ev.entropy is None else ev.entropy.nodes,
+                "edges": None if ev.entropy is None else ev.entropy.edges,
+                "used_modes": sorted(set(self.table.values())),
+                "gates": self.gates,
+                "logic": self.logic.expression_strings("variables"),
+                "logic_by_sensor": self.logic.expression_strings("sensors"),
+                "literals": self.logic.n_literals, "terms": self.logic.n_terms,
+                "testbench_passed": self.bench_passed,
+                "projection": {"rounds": self.projection.rounds,
+                               "converged": self.projection.converged,
+                               "iterate": self.projection.iterate,
+                               "one_pass_table": {str(c): int(m) for c, m in
+                                                  sorted(self.projection.one_pass.items())},
+                               "table_costs": list(self.projection.table_costs)},
+                "files": {k: str(v) for k, v in self.files.items()}}
+
+
+@dataclass(frozen=True, eq=False)
+class SensingFirstResult:
+    """The continuous region policy, its evaluation, and every projection (SPEC §12)."""
+
+    synthesis: SensingFirstSynthesis
+    evaluation: Evaluation = field(repr=False)
+    projections: Mapping[str, SensingFirstProjection]
+    reference: str = "mpc-continuous"
+
+    @property
+    def n_regions(self) -> int:
+        return self.synthesis.n_regions
+
+    def to_dict(self) -> dict:
+        """The CLI's JSON document (SPEC §12; issue 5 item 4)."""
+        ev = self.evaluation
+        syn = self.synthesis
+        return {
+            "regions": self.n_regions,
+            "sensors": [s.name for s in syn.sensors],
+            "continuous": {
+                "locations": {str(c): [x, y] for c, (x, y) in sorted(syn.locations.items())},
+                "mean_cost": ev.mean_cost, "entropy_nats": ev.entropy_nats,
+                "kl_nats": ev.kl_nats, "mean_final_distance": ev.mean_final_distance,
+                "nodes": None if ev.entropy is None else ev.entropy.nodes,
+                "edges": None if ev.entropy is None else ev.entropy.edges,
+                "sweeps": syn.sweeps, "converged": syn.converged,
+                "history": list(syn.history), "n_per_region": syn.n_per_region,
+                "seed": syn.seed},
+            "projections": {name: p.to_dict() for name, p in self.projections.items()},
+            "reference": self.reference,
+        }
+
+
+def _gate_count(logic, files: Mapping[str, Path]) -> int | None:
+    """yosys/abc gate count of a design (None without yosys); read back from an export."""
+    from ..hardware import gate_count
+
+    if "design" in files:  # export_design ran yosys already
+        try:
+            count = json.loads(Path(files["design"]).read_text()).get("gate_count")
+            return None if count is None else int(count)
+        except (OSError, ValueError):
+            pass
+    return gate_count(logic)
+
+
+def _bench(logic) -> bool | None:
+    from ..hardware import run_testbench
+
+    try:
+        return bool(run_testbench(logic))
+    except RuntimeError:  # no iverilog here: the verdict is unknown, not a failure
+        return None
+
+
+def sensing_first(
+    scn: Scenario,
+    actuators: str | Sequence[str | Sequence[int]] = DEFAULT_ACTUATORS,
+    *,
+    synthesis: SensingFirstSynthesis | None = None,
+    sensors: Sequence[Comparator] | None = None,
+    n_per_region: int | None = None,
+    seed: int | None = None,
+    projection_seed: int | None = None,
+    iterate: bool = False,
+    hardware_dir: str | Path | None = None,
+    colors: Mapping[int, str] | None = None,
+    reference: str = "mpc-continuous",
+    bench: bool = True,
+    progress: Callable[[str], None] | None = None,
+    **search: Any,
+) -> SensingFirstResult:
+    """Sensing first, end to end (SPEC §12, paper Sec. VII-VIII).
+
+    1. the continuous region policy (:func:`continuous_region_policy`, or ``synthesis``);
+    2. per actuator subset (``"1,2,3;1,4"`` or a sequence; default the paper's three),
+       Algorithm 2 (:func:`cyberfree.synthesis.projection.project`) with the continuous
+       policy as reference C, the same sensors, and modes ``{0} ∪ subset``; ``iterate``
+       repeats the pass against the projected policy (SPEC §11 option);
+    3. every design (the continuous policy and each projection) evaluated over the
+       scenario's M seeded rollouts with KL against ``reference`` (the continuous-actuation
+       MPC, SPEC §3); each projection minimised to logic and, with ``hardware_dir``,
+       exported (design.json, Verilog + bench, decision diagram, circuit) into
+       ``hardware_dir/actuators-<ids>`` (diagram colours ``colors``, mode → colour); the
+       gate count comes from yosys and, with ``bench``, the generated Verilog is checked
+       against its truth table under iverilog.
+
+    Raises :class:`ActuatorError` for a malformed or unknown actuator subset, before any
+    simulation.
+    """
+    from ..hardware import design_from_policy, export_design
+    from .projection import project
+
+    subsets = parse_actuators(actuators, scn)
+    say = progress or (lambda _msg: None)
+    syn = synthesis or continuous_region_policy(scn, sensors, n_per_region=n_per_region,
+                                                seed=seed, progress=progress, **search)
+    cont = syn.policy
+    ev = evaluate(scn, cont, name="continuous", reference=reference)
+    say(f"continuous policy: J = {ev.mean_cost:.2f}, h = {ev.entropy_nats:.3f} nats, "
+        f"KL = {ev.kl_nats:.3f} nats, final distance {ev.mean_final_distance:.3f}")
+    out: dict[str, SensingFirstProjection] = {}
+    for subset in subsets:
+        name = subset_name(subset)
+        proj = project(scn, cont, syn.sensors, (0, *subset), n_per_region=n_per_region,
+                       seed=projection_seed, iterate=iterate)
+        pev = evaluate(scn, proj.policy, name=f"actuators {name}", reference=reference)
+        logic = design_from_policy([s.name for s in syn.sensors], proj.codes,
+                                   dict(proj.table), proj.modes)
+        files: dict[str, Path] = {}
+        if hardware_dir is not None:
+            metrics = {"actuators": list(subset), "mean_cost": pev.mean_cost,
+                       "entropy_nats": pev.entropy_nats, "kl_nats": pev.kl_nats,
+                       "mean_final_distance": pev.mean_final_distance,
+                       "reference": reference}
+            files = dict(export_design(logic, Path(hardware_dir) / _dir_name(subset), metrics,
+                                       colors=colors))
+        gates = _gate_count(logic, files)
+        out[name] = SensingFirstProjection(
+            subset=subset, projection=proj, evaluation=pev, logic=logic, gates=gates,
+            bench_passed=_bench(logic) if bench else None, files=MappingProxyType(files))
+        say(f"actuators {{{name}}}: J = {pev.mean_cost:.2f}, h = {pev.entropy_nats:.3f} nats, "
+            f"KL = {pev.kl_nats:.3f} nats, final distance {pev.mean_final_distance:.3f}, "
+            f"gates {gates}")
+    return SensingFirstResult(synthesis=syn, evaluation=ev, projections=MappingProxyType(out),
+                              reference=reference)
+
+
+def _dir_name(subset: Sequence[int]) -> str:
+    """Directory name of a subset's hardware export, e.g. ``actuators-1-4``."""
+    return "actuators-" + "-".join(str(a) for a in subset)

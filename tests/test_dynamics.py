@@ -100,3 +100,18 @@ def test_initial_conditions_are_seeded_and_inside(scn):
     (x0, x1), (y0, y1) = scn.bounds
     assert np.all((a[:, 0] >= x0) & (a[:, 0] <= x1) & (a[:, 1] >= y0) & (a[:, 1] <= y1))
     assert np.all(a[:, 2:] == 0)
+
+
+def test_goal_mode_fast_path_equals_general_path(scn):
+    """Goal mode without records takes a specialised loop; it must match the general one."""
+    sens = cf.parse_sensors("medium", scn)
+    starts = cf.initial_conditions(scn, 150, seed=9)
+    codes = cf.region_codes(starts[:, :2], scn, sens)
+    modes = np.arange(150) % 7
+    pol = cf.RasterPolicy(np.arange(24).reshape(4, 6) % 7, scn.bounds)
+    kw = dict(goal_delta=0.1, steps=1000, inside=(sens, codes, modes))
+    fast = cf.rollout(scn, pol, starts, **kw)
+    general = cf.rollout(scn, pol, starts, record=True, **kw)
+    np.testing.assert_array_equal(fast.cost, general.cost)
+    np.testing.assert_array_equal(fast.steps_taken, general.steps_taken)
+    np.testing.assert_array_equal(fast.final, general.final)

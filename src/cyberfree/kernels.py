@@ -320,6 +320,35 @@ def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, s
             Js[lane] += dt * _quad(Q, x - g0, y - g1, vx - g2, vy - g3)
 
 
+@njit(cache=True, inline="always")
+def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, raster, rbox,
+                       sens, table, src, osens, otable, ocodes, oacts, acts, goal):
+    """Goal mode (SPEC §11) under a lookup policy: advance lanes until within δ of the goal."""
+    dt = fpar[F_DT]
+    vmax = fpar[F_VMAX]
+    eps2 = fpar[F_EPS] ** 2
+    delta2 = fpar[F_DELTA] ** 2
+    nlive = m
+    for k in range(steps):
+        for lane in range(m):
+            if live[lane]:
+                if (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2 < delta2:
+                    live[lane] = False
+                    done_at[lane] = k
+                    nlive -= 1
+        if nlive == 0:
+            return
+        for lane in range(m):
+            if live[lane]:
+                x = xs[lane]
+                y = ys[lane]
+                a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable,
+                            ocodes[lane], oacts[lane], eps2)
+                ax, ay = _accel(x, y, acts, a, eps2)
+                xs[lane], ys[lane], vxs[lane], vys[lane] = _step(x, y, vxs[lane], vys[lane],
+                                                                 ax, ay, dt, vmax)
+
+
 @njit(cache=True, parallel=True)
 def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, oinside, acts,
             cands, hold, goal, Q, P1, hbox, hist, traj, traj_act):
@@ -353,8 +382,10 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
     per_traj = ipar[I_OVERRIDE] == 2
     nblocks = (n + BLOCK - 1) // BLOCK
     # common case: fixed horizon, lookup policy, nothing recorded per step
-    fast = (not goalmode and not do_hist and not do_traj and ipar[I_BASE] <= BASE_REGION
-            and nhold == 0)
+    lookup_only = (not do_hist and not do_traj and ipar[I_BASE] <= BASE_REGION
+                   and nhold == 0)
+    fast = lookup_only and not goalmode
+    fast_goal = lookup_only and goalmode
     for c in prange(N_CHUNKS):
         b_lo = (c * nblocks) // N_CHUNKS
         b_hi = ((c + 1) * nblocks) // N_CHUNKS
@@ -408,8 +439,12 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
                 _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox,
                                     sens, table, src, osens, otable, ocodes, oacts, acts, goal,
                                     Q)
+            if fast_goal:
+                _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar,
+                                   raster, rbox, sens, table, src, osens, otable, ocodes,
+                                   oacts, acts, goal)
             nlive = m
-            for k in range(0 if fast else steps):
+            for k in range(0 if (fast or fast_goal) else steps):
                 if goalmode:
                     for lane in range(m):
                         if live[lane]:

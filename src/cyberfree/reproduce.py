@@ -103,13 +103,14 @@ class _Progress:
 
 def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None]) -> Reproduction:
     from .report import write_report
-    from .stages import actuation_first, sensors
+    from .report.comparison import paper_comparison
+    from .stages import actuation_first, sensing_first, sensors
 
     timing: dict[str, float] = {}
     metrics: dict = {"scenario": scn.name, "fingerprint": scn.fingerprint}
     figures: dict[str, list[Path]] = {}
     fig_dir = work / "figures"
-    progress = _Progress(echo, 3)
+    progress = _Progress(echo, 4)
 
     def timed(name: str, fn, *args, **kwargs):
         t = time.perf_counter()
@@ -134,12 +135,41 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None]) -> Repro
         progress)
     figures |= figs
 
+    progress.start("sensing first: continuous locations, actuator projections")
+    metrics["sensing_first"], figs = timed(
+        "sensing_first", sensing_first.run_stage, scn, fig_dir, work / "hardware", progress,
+        actuation_first_metrics=metrics["projections"])
+    figures |= figs
+
+    for section in ("actuation_first", "sensors", "projections", "sensing_first"):
+        _move_seconds(metrics[section], timing, section)
+    metrics["paper_comparison"] = paper_comparison(metrics)
+
     metrics["timing"] = timing
     write_json(work / "metrics.json", metrics)
     rep = Reproduction(out=work, metrics=metrics, figures=figures)
     write_report(rep, scn)
     echo(f"done in {time.perf_counter() - progress.t0:.1f} s")
     return rep
+
+
+def _move_seconds(node, timing: dict[str, float], path: str) -> None:
+    """Move every wall-time entry ("seconds") of a stage's metrics into ``timing``.
+
+    Only ``metrics["timing"]`` may differ between two runs with the same seed.
+    """
+    if isinstance(node, dict):
+        value = node.pop("seconds", None)
+        if isinstance(value, dict):
+            for key, sec in value.items():
+                timing[f"{path}.{key}"] = round(float(sec), 3)
+        elif value is not None:
+            timing[path] = round(float(value), 3)
+        for key, child in node.items():
+            _move_seconds(child, timing, f"{path}.{key}")
+    elif isinstance(node, list):
+        for i, child in enumerate(node):
+            _move_seconds(child, timing, f"{path}[{i}]")
 
 
 def _controllers_stage(scn: Scenario, fig_dir: Path, progress: Callable[[str], None]

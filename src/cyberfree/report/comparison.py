@@ -89,13 +89,14 @@ def paper_comparison(metrics: dict) -> list[dict]:
         rows.append(_row("fewer actuators → lower h", "yes", _trend(order, h),
                          _monotone(h, False), "the projected tables merge fewer regions than "
                          "expected"))
-        if af:
-            h_af = af["iterations"][-1]["entropy_nats"]
-            h_sf = sf["continuous"]["entropy_nats"]
+        cmp = sf.get("comparison", {})
+        h_sf = cmp.get("sensing_first_mean_entropy_nats")
+        h_af = cmp.get("actuation_first_mean_entropy_nats")
+        if h_sf is not None and h_af is not None:
             rows.append(_row("sensing-first designs are more complex than actuation-first",
-                             "yes", f"sensing first h {h_sf:.3g} vs actuation first h "
-                             f"{h_af:.3g}", h_sf > h_af,
-                             "the actuation-first raster makes more distinctions here"))
+                             "yes", f"mean h of the projected designs: sensing first "
+                             f"{h_sf:.3g} vs actuation first {h_af:.3g} nats", h_sf > h_af,
+                             "the actuation-first designs make as many distinctions here"))
     return rows
 
 

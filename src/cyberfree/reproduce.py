@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .api import controller_policy
-from .figures import plot_policy_map, plot_trajectories, save_figure
+from .figures import figure_formats, plot_policy_map, plot_trajectories, save_figure
 from .io import write_json
 from .metrics import evaluate, ideal_evaluation, ideal_reference
 from .scenario import Scenario
@@ -70,7 +70,8 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
     try:
-        rep = _run_stages(scn, work, echo)
+        with figure_formats(*((("png",), 70) if quick else (("png", "svg"), 130))):
+            rep = _run_stages(scn, work, echo, quick)
         (work / MARKER).write_text("cyberfree reproduction\n")
         if out.exists():
             shutil.rmtree(out)  # only ever a previous reproduction (checked above)
@@ -101,7 +102,8 @@ class _Progress:
         self.echo(f"      {time.perf_counter() - self.t0:6.1f} s  {self.stage}: {message}")
 
 
-def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None]) -> Reproduction:
+def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: bool = False
+                ) -> Reproduction:
     from .report import write_report
     from .report.comparison import paper_comparison
     from .stages import actuation_first, sensing_first, sensors
@@ -132,13 +134,13 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None]) -> Repro
     progress.start("sensors: library, projections, hardware")
     metrics["sensors"], metrics["projections"], figs = timed(
         "sensors", sensors.run_stage, scn, af_result.final, fig_dir, work / "hardware",
-        progress)
+        progress, max_rounds=3 if quick else 10)
     figures |= figs
 
     progress.start("sensing first: continuous locations, actuator projections")
     metrics["sensing_first"], figs = timed(
         "sensing_first", sensing_first.run_stage, scn, fig_dir, work / "hardware", progress,
-        actuation_first_metrics=metrics["projections"])
+        actuation_first_metrics=metrics["projections"], **({"max_sweeps": 2} if quick else {}))
     figures |= figs
 
     for section in ("actuation_first", "sensors", "projections", "sensing_first"):

@@ -4,6 +4,7 @@ figure), draws, and returns the figure; colours of modes are the same everywhere
 
 from .common import (
     MODE_COLORS,
+    figure_formats,
     mode_cmap,
     plot_fsm,
     plot_policy_map,
@@ -13,6 +14,7 @@ from .common import (
 
 __all__ = [
     "MODE_COLORS",
+    "figure_formats",
     "mode_cmap",
     "plot_fsm",
     "plot_policy_map",

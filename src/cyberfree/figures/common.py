@@ -6,7 +6,9 @@ the ``Figure``. Nothing simulates. Saving goes through :func:`save_figure` (atom
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 
 import matplotlib
@@ -123,15 +125,33 @@ def plot_fsm(scn: Scenario, policy: Policy, states: np.ndarray, ax=None, *,
     return fig
 
 
-def save_figure(fig, path: str | Path, formats: Sequence[str] = ("png", "svg"),
-                dpi: int = 130) -> list[Path]:
-    """Write ``fig`` as ``path.<fmt>`` for each format, atomically; close it."""
+_SETTINGS: ContextVar[tuple[tuple[str, ...], int]] = ContextVar(
+    "figure_settings", default=(("png", "svg"), 130))
+
+
+@contextmanager
+def figure_formats(formats: Sequence[str], dpi: int = 130) -> Iterator[None]:
+    """Within the block, :func:`save_figure` writes ``formats`` at ``dpi`` unless told
+    otherwise (a smoke-test reproduction writes small PNGs only)."""
+    token = _SETTINGS.set((tuple(formats), int(dpi)))
+    try:
+        yield
+    finally:
+        _SETTINGS.reset(token)
+
+
+def save_figure(fig, path: str | Path, formats: Sequence[str] | None = None,
+                dpi: int | None = None) -> list[Path]:
+    """Write ``fig`` as ``path.<fmt>`` for each format (default PNG and SVG), atomically;
+    close it."""
     base = Path(path)
+    default_formats, default_dpi = _SETTINGS.get()
     out = []
-    for fmt in formats:
+    for fmt in default_formats if formats is None else formats:
         target = base.with_suffix(f".{fmt}")
         with atomic_path(target) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches="tight")
+            fig.savefig(tmp, format=fmt, dpi=default_dpi if dpi is None else dpi,
+                        bbox_inches="tight")
         out.append(target)
     plt.close(fig)
     return out

@@ -10,6 +10,7 @@ import json
 import math
 import os
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +58,8 @@ from .verilog import (
 )
 
 __all__ = [
+    "HardwareCheck",
+    "check_hardware",
     "CONFLICT",
     "DEFAULT_GATES",
     "EXPORT_FILES",
@@ -140,12 +143,37 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
 
 
+@dataclass(frozen=True)
+class HardwareCheck:
+    """What the tools say of a design: yosys cells (None without yosys) and the bench verdict
+    (None without iverilog or when not run)."""
+
+    stats: Mapping[str, Any] | None
+    bench_passed: bool | None
+
+    @property
+    def gates(self) -> int | None:
+        return None if self.stats is None else int(self.stats["num_cells"])
+
+
+def check_hardware(design: LogicDesign, *, bench: bool = True) -> HardwareCheck:
+    """Synthesise with yosys for the gate count and run the generated bench under iverilog."""
+    passed = None
+    if bench:
+        try:
+            passed = bool(run_testbench(design))
+        except ToolNotFoundError:  # no iverilog here: the verdict is unknown, not a failure
+            passed = None
+    return HardwareCheck(stats=synthesis_stats(design), bench_passed=passed)
+
+
 def export_design(
     design: LogicDesign,
     outdir: str | os.PathLike[str],
     metrics: Mapping[str, Any] | None = None,
     *,
     colors: Mapping[int, str] | None = None,
+    check: HardwareCheck | None = None,
 ) -> dict[str, Path]:
     """Write design.json, cell_logic.v, cell_logic_tb.v, decision_diagram.svg, circuit.svg.
 
@@ -155,7 +183,7 @@ def export_design(
     """
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
-    stats = synthesis_stats(design)
+    stats = synthesis_stats(design) if check is None else check.stats
     doc = design.to_dict()
     doc["gate_count"] = None if stats is None else stats["num_cells"]
     doc["gate_cells"] = None if stats is None else stats["cells"]

@@ -91,10 +91,92 @@ def report_blocks(rep: Reproduction, scn: Scenario) -> list[tuple]:
                                        f"{_fmt(af['chattering']['entropy_nats'])} nats"),
             ("fig", "fig5_actuation_first", "Fig. 5: the iterates of Algorithm 1"),
         ]
+    b += _sensor_blocks(m) + _sensing_blocks(m)
     timing = m.get("timing", {})
     if timing:
         b += [("h", 2, "Timing"), _table([{"stage": k, "seconds": v} for k, v in timing.items()])]
     return b
+
+
+_DESIGN_COLUMNS = ["design", "regions", "entropy_nats", "nodes", "gates", "literals",
+                   "kl_nats", "mean_cost", "mean_final_distance", "closed_loop_recheck"]
+
+
+def _design_rows(designs: dict) -> list[dict]:
+    rows = []
+    for name, rec in designs.items():
+        check = rec.get("closed_loop_recheck")
+        if isinstance(check, dict):
+            check = "equal" if check.get("equal") else "DIFFERS"
+        rows.append({**rec, "design": name, "closed_loop_recheck": check})
+    return rows
+
+
+def _sensor_blocks(m: dict) -> list[tuple]:
+    sensors, proj = m.get("sensors"), m.get("projections")
+    if not sensors or not proj:
+        return []
+    reg = sensors["regions"]
+    trend = sensors.get("trend", {})
+    classes = "; ".join("{" + " = ".join(c) + "}" for c in sensors["classes"] if len(c) > 1)
+    return [
+        ("h", 2, "Sec. VI: sensors, projection (Algorithm 2) and hardware"),
+        ("p", f"The library has {sensors['comparators']} comparators of which "
+              f"{sensors['distinct']} split the workspace differently ({classes} coincide). "
+              f"Exact region counts in D: low {reg['low']}, medium {reg['medium']}, high "
+              f"{reg['high']} (the paper reports 9 for medium and 32 for high; the paper does "
+              "not state D, and no rectangle we tried gives its counts). Each design is the "
+              "Algorithm 1 policy projected onto the regions of its sensors; its logic is "
+              "minimised, checked against the truth table, run as Verilog against a "
+              "self-checking bench, counted in gates by yosys, and re-simulated from the "
+              "minimised logic (the closed-loop re-check) so what is scored is what is built."),
+        _table(_design_rows(proj), _DESIGN_COLUMNS),
+        ("p", "Trends as sensors are removed (high → medium → low): h "
+              f"{trend.get('entropy_nats_as_sensors_removed', '?')}, mean cost "
+              f"{trend.get('mean_cost_as_sensors_removed', '?')}, final distance "
+              f"{trend.get('mean_final_distance_as_sensors_removed', '?')}, KL "
+              f"{trend.get('kl_nats_as_sensors_removed', '?')}. KL compares where the cells "
+              "spend their time with the MPC's occupancy, which is concentrated at the goal: "
+              "a design with few regions cannot hover there, so low is the worst, but "
+              "between high and medium the difference is within the sampling noise of the "
+              "projection (its order swaps with the projection seed)."),
+        ("fig", "fig7_sensor_library", "Fig. 7: comparator bisectors, the medium set's "
+                                       "regions, all regions"),
+        ("fig", "fig9_low_design", "Fig. 9: the low design: sensors, policy, decision "
+                                   "diagram, circuit"),
+        ("fig", "fig10_high_design", "Fig. 10: the high design"),
+        ("fig", "fig11_designs", "Fig. 11: reference policy beside the high, medium and low "
+                                 "designs"),
+    ]
+
+
+def _sensing_blocks(m: dict) -> list[tuple]:
+    sf = m.get("sensing_first")
+    if not sf:
+        return []
+    cont = sf["continuous"]
+    cmp = sf.get("comparison", {})
+    rows = [{"design": "continuous", "regions": sf["regions"], **cont}]
+    rows += _design_rows({f"{{{k}}}": {**v, "regions": sf["regions"]}
+                          for k, v in sf["projections"].items()})
+    return [
+        ("h", 2, "Sec. VII–VIII: sensing first"),
+        ("p", f"All {sf['regions']} regions of the distinct comparators; each region's "
+              f"imaginary source location minimises the mean cost of rollouts starting in it "
+              f"({cont.get('sweeps')} sweeps, converged: {cont.get('converged')}). The "
+              "continuous policy is then projected onto actuator subsets (Algorithm 2) and "
+              "each projection goes through the same hardware export. KL is against the "
+              "continuous-actuation MPC."),
+        _table(rows, _DESIGN_COLUMNS),
+        ("p", str(sf.get("trend", {}).get("kl_reading", ""))),
+        ("p", str(cmp.get("summary", ""))),
+        ("fig", "fig12_sensing_first_regions", "Fig. 12: regions, continuous policy, its "
+                                               "projection"),
+        ("fig", "fig13_source_locations", "Fig. 13: colour map of source locations; the "
+                                          "actuator subsets"),
+        ("fig", "fig14_sensing_first_designs", "Fig. 14: the continuous policy beside the "
+                                               "three projected designs"),
+    ]
 
 
 def _img_tag(paths: list[Path], name: str) -> str:

@@ -139,6 +139,7 @@ class SensorDesign:
     files: Mapping[str, Path] = field(default_factory=dict)
     reference: str = "actuation_first"
     seconds: float = 0.0
+    hardware: Any = field(default=None, repr=False)  # hardware.HardwareCheck
 
     @property
     def sensors(self) -> tuple[Comparator, ...]:
@@ -229,7 +230,7 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
     SVGs, projection.json and the design figure there. Sensors are validated first, so a
     bad specification computes and writes nothing.
     """
-    from ..hardware import design_from_policy, run_testbench, synthesis_stats
+    from ..hardware import check_hardware, design_from_policy
 
     t0 = time.perf_counter()
     sensors = parse_sensors(sensors_spec, scn) if isinstance(sensors_spec, str) else \
@@ -260,18 +261,12 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
                                {int(c): int(table[int(c)]) for c in codes},
                                range(1, scn.n_sources + 1))
     recheck = closed_loop_recheck(scn, sensors, logic, ev, codes)
-    stats = synthesis_stats(logic)
-    passed = None
-    if bench:
-        try:
-            passed = bool(run_testbench(logic))
-        except RuntimeError:  # no iverilog here: the verdict is unknown, not a failure
-            passed = None
+    hw = check_hardware(logic, bench=bench)
     design = SensorDesign(name=name, scenario=scn, projection=res, table=table,
                           design_table=design_table, region_map=rmap, evaluation=ev,
-                          logic=logic, gates=None if stats is None else int(stats["num_cells"]),
-                          recheck=recheck, iterated_evaluation=ev_it, bench_passed=passed,
-                          reference=label, seconds=time.perf_counter() - t0)
+                          logic=logic, gates=hw.gates, recheck=recheck,
+                          iterated_evaluation=ev_it, bench_passed=hw.bench_passed,
+                          reference=label, seconds=time.perf_counter() - t0, hardware=hw)
     if out is not None:
         design = replace(design, files=write_design(design, out, figures=figures))
     return design
@@ -301,7 +296,8 @@ def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True
                             logic=design.logic, summary=_caption(design))
         for p in save_figure(fig, out / "design"):
             paths[f"figure_{p.suffix[1:]}"] = p
-    paths |= export_design(design.logic, out, metrics, colors=MODE_COLORS)  # design.json last
+    paths |= export_design(design.logic, out, metrics, colors=MODE_COLORS,
+                           check=design.hardware)  # design.json last
     return paths
 
 

@@ -18,7 +18,6 @@ against the continuous-actuation MPC (SPEC §3, §8).
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -580,28 +579,6 @@ class SensingFirstResult:
         }
 
 
-def _gate_count(logic, files: Mapping[str, Path]) -> int | None:
-    """yosys/abc gate count of a design (None without yosys); read back from an export."""
-    from ..hardware import gate_count
-
-    if "design" in files:  # export_design ran yosys already
-        try:
-            count = json.loads(Path(files["design"]).read_text()).get("gate_count")
-            return None if count is None else int(count)
-        except (OSError, ValueError):
-            pass
-    return gate_count(logic)
-
-
-def _bench(logic) -> bool | None:
-    from ..hardware import run_testbench
-
-    try:
-        return bool(run_testbench(logic))
-    except RuntimeError:  # no iverilog here: the verdict is unknown, not a failure
-        return None
-
-
 def sensing_first(
     scn: Scenario,
     actuators: str | Sequence[str | Sequence[int]] = DEFAULT_ACTUATORS,
@@ -637,7 +614,7 @@ def sensing_first(
     Raises :class:`ActuatorError` for a malformed or unknown actuator subset, before any
     simulation.
     """
-    from ..hardware import design_from_policy, export_design
+    from ..hardware import check_hardware, design_from_policy, export_design
     from .projection import project
 
     subsets = parse_actuators(actuators, scn)
@@ -657,17 +634,18 @@ def sensing_first(
         logic = design_from_policy([s.name for s in syn.sensors], proj.codes,
                                    dict(proj.table), proj.modes)
         files: dict[str, Path] = {}
+        hw = check_hardware(logic, bench=bench)
         if hardware_dir is not None:
             metrics = {"actuators": list(subset), "mean_cost": pev.mean_cost,
                        "entropy_nats": pev.entropy_nats, "kl_nats": pev.kl_nats,
                        "mean_final_distance": pev.mean_final_distance,
                        "reference": reference}
             files = dict(export_design(logic, Path(hardware_dir) / _dir_name(subset), metrics,
-                                       colors=colors))
-        gates = _gate_count(logic, files)
+                                       colors=colors, check=hw))
+        gates = hw.gates
         out[name] = SensingFirstProjection(
             subset=subset, projection=proj, evaluation=pev, logic=logic, gates=gates,
-            bench_passed=_bench(logic) if bench else None, files=MappingProxyType(files))
+            bench_passed=hw.bench_passed, files=MappingProxyType(files))
         say(f"actuators {{{name}}}: J = {pev.mean_cost:.2f}, h = {pev.entropy_nats:.3f} nats, "
             f"KL = {pev.kl_nats:.3f} nats, final distance {pev.mean_final_distance:.3f}, "
             f"gates {gates}")

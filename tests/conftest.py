@@ -17,3 +17,13 @@ def scn():
 def _private_cache(tmp_path_factory, monkeypatch):
     """Keep on-disk caches of the tests out of the user's home."""
     monkeypatch.setenv("CYBERFREE_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+@pytest.fixture(scope="session")
+def quick_reproduction(tmp_path_factory):
+    """One ``reproduce --quick`` run shared by the tests that read its outputs."""
+    from cyberfree import paper_scenario
+    from cyberfree.reproduce import run_reproduction
+
+    out = tmp_path_factory.mktemp("repro") / "quick"
+    return run_reproduction(paper_scenario(), out, quick=True, echo=lambda _m: None)

@@ -12,13 +12,8 @@ ARTIFACTS = Path(os.environ.get("CYBERFREE_ARTIFACTS", Path(__file__).parent.par
 
 
 @pytest.fixture(scope="module")
-def quick_report(tmp_path_factory):
-    from cyberfree import paper_scenario
-    from cyberfree.reproduce import run_reproduction
-
-    out = tmp_path_factory.mktemp("repro") / "quick"
-    run_reproduction(paper_scenario(), out, quick=True, echo=lambda _m: None)
-    return out / "report.html"
+def quick_report(quick_reproduction):
+    return quick_reproduction.report
 
 
 @pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium is not installed")

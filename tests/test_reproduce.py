@@ -1,0 +1,77 @@
+"""The one-command reproduction: outputs, determinism, safety of the output directory."""
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from cyberfree import paper_scenario
+from cyberfree.cli import main
+from cyberfree.reproduce import MARKER, OutputDirError, _seeded, run_reproduction
+
+SECTIONS = {"controllers", "actuation_first", "sensors", "projections", "sensing_first",
+            "paper_comparison", "timing"}
+FIGURES = ["fig3_line_search", "fig4_chattering", "fig5_actuation_first", "fig7_sensor_library",
+           "fig9_low_design", "fig10_high_design", "fig11_designs",
+           "fig12_sensing_first_regions", "fig13_source_locations",
+           "fig14_sensing_first_designs"]
+
+
+def test_outputs_of_a_quick_reproduction(quick_reproduction):
+    out = quick_reproduction.out
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert SECTIONS <= set(metrics)
+    for name in FIGURES:
+        assert (out / "figures" / f"{name}.png").is_file(), name
+    for design in ("low", "medium", "high", "actuators-1-4"):
+        for f in ("design.json", "cell_logic.v", "cell_logic_tb.v", "circuit.svg",
+                  "decision_diagram.svg"):
+            assert (out / "hardware" / design / f).is_file(), (design, f)
+    html = (out / "report.html").read_text()
+    assert "Paper against measured" in html and "data:image/png;base64," in html
+    assert "src=\"figures/" not in html  # self-contained
+    assert (out / "report.md").read_text().startswith("# cyberfree")
+    verdicts = [r["verdict"] for r in metrics["paper_comparison"]]
+    assert verdicts and all(v == "reproduced" or v.startswith("differs: ") for v in verdicts)
+    assert (out / MARKER).is_file()
+
+
+def test_same_seed_same_metrics(quick_reproduction, tmp_path):
+    again = run_reproduction(paper_scenario(), tmp_path / "again", quick=True,
+                             echo=lambda _m: None)
+    a = json.loads((quick_reproduction.out / "metrics.json").read_text())
+    b = json.loads((again.out / "metrics.json").read_text())
+    a.pop("timing")
+    b.pop("timing")
+    assert a == b
+
+
+def test_seed_changes_every_draw():
+    scn = paper_scenario()
+    shifted = _seeded(scn, 5, quick=False)
+    assert all(getattr(shifted.seeds, k) == v + 5 for k, v in scn.seeds.model_dump().items())
+    assert _seeded(scn, None, quick=False) == scn
+
+
+def test_refuses_a_directory_that_is_not_a_reproduction(tmp_path):
+    user = tmp_path / "mine"
+    user.mkdir()
+    (user / "thesis.tex").write_text("precious")
+    with pytest.raises(OutputDirError, match="not a previous reproduction"):
+        run_reproduction(paper_scenario(), user, quick=True, echo=lambda _m: None)
+    res = CliRunner().invoke(main, ["reproduce", "--quick", "--out", str(user)])
+    assert res.exit_code == 2 and "not a previous reproduction" in res.output
+    assert (user / "thesis.tex").read_text() == "precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]
+
+
+def test_interrupted_run_leaves_nothing(tmp_path, monkeypatch):
+    import cyberfree.reproduce as rp
+
+    def boom(*_a, **_k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rp, "_controllers_stage", boom)
+    with pytest.raises(KeyboardInterrupt):
+        run_reproduction(paper_scenario(), tmp_path / "out", quick=True, echo=lambda _m: None)
+    assert list(tmp_path.iterdir()) == []

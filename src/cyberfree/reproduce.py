@@ -126,8 +126,9 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
     figures |= figs
 
     progress.start("actuation first")
-    af_metrics, figs, af_result = timed("actuation_first", actuation_first.run_stage, scn,
-                                         fig_dir, progress, progress=progress)
+    af_metrics, figs, af_result = timed(
+        "actuation_first", actuation_first.run_stage, scn, fig_dir, progress,
+        progress=lambda msg: None if " try gamma=" in msg else progress(msg))  # iterates only
     metrics["actuation_first"] = af_metrics
     figures |= figs
 

@@ -70,8 +70,10 @@ def paper_comparison(metrics: dict) -> list[dict]:
                          _monotone(h, False), "h does not fall with every removal of sensors"))
         rows.append(_row("fewer sensors → higher KL (Sec. VI, with the erratum's sign)", "yes",
                          _trend(names, kl), _monotone(kl, True),
-                         "region-constant modes hover differently near the goal; see the "
-                         "sensors section"))
+                         "the design with fewest regions is the worst, but the order of the "
+                         "others follows the projection's sampling noise (it swaps with the "
+                         "seed); most of the gap is in the bins next to the goal, where "
+                         "region-constant modes cannot hover as the MPC does"))
         rows.append(_row("fewer sensors → larger final distance", "yes", _trend(names, d),
                          _monotone(d, True), "final distance does not grow with every removal"))
     sf = metrics.get("sensing_first")
@@ -83,12 +85,17 @@ def paper_comparison(metrics: dict) -> list[dict]:
         d = [sf["projections"][s]["mean_final_distance"] for s in order]
         h = [sf["projections"][s]["entropy_nats"] for s in order]
         rows.append(_row("fewer actuators → higher KL", "yes", _trend(order, kl),
-                         _monotone(kl, True), "see the sensing-first section"))
+                         _monotone(kl, True),
+                         "the near-goal part of KL rises as actuators are removed, but "
+                         "designs with fewer actuators roam more of the workspace and miss "
+                         "fewer of the ideal's paths, which lowers the total"))
         rows.append(_row("fewer actuators → larger final distance", "yes", _trend(order, d),
                          _monotone(d, True), "final distance does not grow with every removal"))
         rows.append(_row("fewer actuators → lower h", "yes", _trend(order, h),
-                         _monotone(h, False), "the projected tables merge fewer regions than "
-                         "expected"))
+                         _monotone(h, False),
+                         "every sensing-first design keeps all sensor regions, so h stays "
+                         "nearly constant; removing actuators changes which mode a region "
+                         "gets, not how many distinctions the logic makes"))
         cmp = sf.get("comparison", {})
         h_sf = cmp.get("sensing_first_mean_entropy_nats")
         h_af = cmp.get("actuation_first_mean_entropy_nats")

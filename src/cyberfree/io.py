@@ -10,7 +10,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_path", "write_text", "write_json"]
+__all__ = ["atomic_path", "write_text", "write_json", "relative_path"]
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -40,3 +40,13 @@ def write_text(path: str | Path, text: str) -> Path:
 
 def write_json(path: str | Path, data: Any) -> Path:
     return write_text(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
+
+
+def relative_path(path: str | Path, root: str | Path | None) -> str:
+    """``path`` relative to ``root`` for records inside an output tree (as given if no root)."""
+    if root is None:
+        return str(path)
+    try:
+        return os.path.relpath(path, root)
+    except ValueError:  # another drive
+        return str(path)

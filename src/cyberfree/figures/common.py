@@ -43,7 +43,8 @@ def _axes(ax):
     return ax.figure, ax
 
 
-def _decorate(ax, scn: Scenario, title: str | None, sources: bool = True) -> None:
+def decorate_workspace(ax, scn: Scenario, title: str | None, sources: bool = True) -> None:
+    """Frame ``ax`` on the workspace: sources (numbered, in their mode colours), goal, title."""
     (x0, x1), (y0, y1) = scn.bounds
     if sources:
         for k, (sx, sy) in enumerate(scn.source_xy, start=1):
@@ -74,7 +75,7 @@ def plot_policy_map(scn: Scenario, policy: Policy, ax=None, *, resolution: int =
     n = scn.n_sources + 1
     ax.imshow(modes, origin="lower", extent=(x0, x1, y0, y1), cmap=mode_cmap(n),
               vmin=-0.5, vmax=n - 0.5, interpolation="nearest")
-    _decorate(ax, scn, title)
+    decorate_workspace(ax, scn, title)
     return fig
 
 
@@ -88,7 +89,7 @@ def plot_trajectories(scn: Scenario, states: np.ndarray, ax=None, *, title: str 
     flat = segs.reshape(-1, 2)
     ax.plot(flat[:, 0], flat[:, 1], "-", color=color, lw=0.4, alpha=alpha)
     ax.plot(pos[:, -1, 0], pos[:, -1, 1], ".", color="tab:red", ms=1.5, alpha=0.5)
-    _decorate(ax, scn, title)
+    decorate_workspace(ax, scn, title)
     return fig
 
 
@@ -120,7 +121,7 @@ def plot_fsm(scn: Scenario, policy: Policy, states: np.ndarray, ax=None, *,
     nx.draw_networkx_nodes(g, layout, ax=ax, node_size=sizes, edgecolors="k", linewidths=0.5,
                            node_color=[MODE_COLORS.get(int(node_mode[k]), "#7f7f7f")
                                        for k in g.nodes])
-    _decorate(ax, scn, title, sources=False)
+    decorate_workspace(ax, scn, title, sources=False)
     ax.set_axis_on()
     return fig
 
@@ -138,6 +139,25 @@ def figure_formats(formats: Sequence[str], dpi: int = 130) -> Iterator[None]:
         yield
     finally:
         _SETTINGS.reset(token)
+
+
+def plot_bars(ax, names: Sequence[str], values: Sequence[float | None], title: str,
+              fmt: str, *, highlight_first: bool = False) -> None:
+    """One bar per design with its value printed on top (rows c, e, f of the design figures);
+    ``highlight_first`` marks the first bar as the reference."""
+    vals = [np.nan if v is None else float(v) for v in values]
+    colors = ["#7f9fbf"] * len(vals)
+    if highlight_first and colors:
+        colors[0] = "#c9a35b"
+    bars = ax.bar(range(len(names)), vals, color=colors, edgecolor="k", lw=0.5)
+    for b, v in zip(bars, vals, strict=True):
+        if np.isfinite(v):
+            ax.text(b.get_x() + b.get_width() / 2, b.get_height(), format(v, fmt),
+                    ha="center", va="bottom", fontsize=7)
+    ax.set_xticks(range(len(names)), names, fontsize=7)
+    ax.tick_params(axis="y", labelsize=7)
+    ax.set_title(title, fontsize=9)
+    ax.margins(y=0.18)
 
 
 def save_figure(fig, path: str | Path, formats: Sequence[str] | None = None,

@@ -19,7 +19,7 @@ from ..metrics import fsm_nodes
 from ..policies import ContinuousRegionPolicy, Policy
 from ..scenario import Scenario
 from ..sensors import RegionMap
-from .common import MODE_COLORS, _decorate, plot_fsm, plot_trajectories
+from .common import MODE_COLORS, decorate_workspace, plot_bars, plot_fsm, plot_trajectories
 from .sensors import plot_regions
 
 __all__ = [
@@ -64,7 +64,7 @@ def plot_location_colormap(scn: Scenario, ax=None, *, resolution: int = 200,
     grid = np.stack(np.meshgrid(xs, ys, indexing="xy"), axis=-1)
     ax.imshow(location_rgb(scn, grid), origin="lower", extent=(x0, x1, y0, y1),
               interpolation="bilinear", alpha=alpha)
-    _decorate(ax, scn, title, sources=sources)
+    decorate_workspace(ax, scn, title, sources=sources)
     if corners:
         for lx, ly, text, ha, va in ((x0, y0, f"({x0:g}, {y0:g})", "left", "bottom"),
                                      (x1, y1, f"({x1:g}, {y1:g})", "right", "top")):
@@ -86,7 +86,7 @@ def plot_continuous_policy(scn: Scenario, rmap: RegionMap,
     colors = location_rgb(scn, loc)
     ax.add_collection(PolyCollection([np.asarray(p) for p in rmap.polygons],
                                      facecolors=colors, edgecolors="k", linewidths=0.5))
-    _decorate(ax, scn, title, sources=False)
+    decorate_workspace(ax, scn, title, sources=False)
     if show_locations:
         for (cx, cy), (lx, ly), col in zip(rmap.centroids, loc, colors, strict=True):
             ax.plot([cx, lx], [cy, ly], "-", color="k", lw=0.4, alpha=0.6, zorder=3)
@@ -118,7 +118,7 @@ def plot_continuous_fsm(scn: Scenario, policy: ContinuousRegionPolicy, states: n
                            edge_color="#444444")
     nx.draw_networkx_nodes(g, layout, ax=ax, node_size=30 + 200 * counts / counts.max(),
                            node_color=location_rgb(scn, loc), edgecolors="k", linewidths=0.5)
-    _decorate(ax, scn, title, sources=False)
+    decorate_workspace(ax, scn, title, sources=False)
     ax.set_axis_on()
     return fig
 
@@ -180,20 +180,6 @@ def source_locations_figure(scn: Scenario, subsets: Sequence[Sequence[int]]):
     return fig
 
 
-def _bar(ax, names: Sequence[str], values: Sequence[float | None], title: str, fmt: str):
-    vals = [np.nan if v is None else float(v) for v in values]
-    colors = ["#c9a35b"] + ["#7f9fbf"] * (len(vals) - 1)
-    bars = ax.bar(range(len(names)), vals, color=colors, edgecolor="k", lw=0.5)
-    for b, v in zip(bars, vals, strict=True):
-        if np.isfinite(v):
-            ax.text(b.get_x() + b.get_width() / 2, b.get_height(), format(v, fmt),
-                    ha="center", va="bottom", fontsize=7)
-    ax.set_xticks(range(len(names)), names, fontsize=7)
-    ax.tick_params(axis="y", labelsize=7)
-    ax.set_title(title, fontsize=9)
-    ax.margins(y=0.18)
-
-
 def sensing_designs_figure(scn: Scenario, rmap: RegionMap, continuous: ContinuousRegionPolicy,
                            continuous_eval,
                            designs: Sequence[tuple[str, Policy, Mapping[int, int], object]]):
@@ -231,13 +217,13 @@ def sensing_designs_figure(scn: Scenario, rmap: RegionMap, continuous: Continuou
                                  f"dist = {ev.mean_final_distance:.3f}"))
     names = [c[0] for c in cols]
     evs = [c[3] for c in cols]
-    _bar(fig.add_subplot(gs[3, 0:k]), names, [e.entropy_nats for e in evs],
-         "(c) graph entropy h (nats)", ".2f")
-    _bar(fig.add_subplot(gs[3, k:2 * k]), names, [e.kl_nats for e in evs],
-         "(e) K-L divergence to continuous MPC", ".3f")
-    _bar(fig.add_subplot(gs[3, 2 * k:3 * k]), names, [e.mean_final_distance for e in evs],
-         "(f) mean final distance", ".3f")
-    _bar(fig.add_subplot(gs[3, 3 * k:4 * k]), names, [e.mean_cost for e in evs],
-         "mean episode cost J", ".1f")
+    plot_bars(fig.add_subplot(gs[3, 0:k]), names, [e.entropy_nats for e in evs],
+              "(c) graph entropy h (nats)", ".2f", highlight_first=True)
+    plot_bars(fig.add_subplot(gs[3, k:2 * k]), names, [e.kl_nats for e in evs],
+              "(e) K-L divergence to continuous MPC", ".3f", highlight_first=True)
+    plot_bars(fig.add_subplot(gs[3, 2 * k:3 * k]), names, [e.mean_final_distance for e in evs],
+              "(f) mean final distance", ".3f", highlight_first=True)
+    plot_bars(fig.add_subplot(gs[3, 3 * k:4 * k]), names, [e.mean_cost for e in evs],
+              "mean episode cost J", ".1f", highlight_first=True)
     fig.tight_layout()
     return fig

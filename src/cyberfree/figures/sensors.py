@@ -18,7 +18,14 @@ from matplotlib.patches import Polygon
 from ..policies import Policy
 from ..scenario import Scenario
 from ..sensors import Comparator, RegionMap, bisector
-from .common import MODE_COLORS, _decorate, plot_fsm, plot_policy_map, plot_trajectories
+from .common import (
+    MODE_COLORS,
+    decorate_workspace,
+    plot_bars,
+    plot_fsm,
+    plot_policy_map,
+    plot_trajectories,
+)
 
 __all__ = [
     "plot_comparator",
@@ -96,7 +103,7 @@ def plot_comparator(scn: Scenario, comp: Comparator, ax=None, *, title: str | No
     for k in comp.pair0:  # ring the two compared sources
         sx, sy = scn.source_xy[k]
         ax.plot(sx, sy, "o", ms=15, mfc="none", mec=color, mew=1.5, zorder=7)
-    _decorate(ax, scn, comp.name if title is None else title)
+    decorate_workspace(ax, scn, comp.name if title is None else title)
     return fig
 
 
@@ -113,7 +120,7 @@ def plot_bisectors(scn: Scenario, classes: Sequence[Sequence[Comparator]], ax=No
             ax.plot(seg[:, 0], seg[:, 1], "-", color=cmap(k % 10), lw=1.3, label=label)
     ax.legend(fontsize=5, loc="upper center", bbox_to_anchor=(0.5, -0.02), ncol=2,
               frameon=False)
-    _decorate(ax, scn, title)
+    decorate_workspace(ax, scn, title)
     return fig
 
 
@@ -137,7 +144,7 @@ def plot_regions(scn: Scenario, rmap: RegionMap, ax=None, *,
         for k, (code, (cx, cy)) in enumerate(zip(rmap.codes, rmap.centroids, strict=True)):
             text = f"σ{table.get(int(code), 0)}" if table is not None else str(k + 1)
             ax.text(cx, cy, text, ha="center", va="center", fontsize=fs, zorder=4)
-    _decorate(ax, scn, title, sources=True)
+    decorate_workspace(ax, scn, title, sources=True)
     return fig
 
 
@@ -237,7 +244,7 @@ def design_figure(scn: Scenario, name: str, rmap: RegionMap, table: Mapping[int,
             at = seg[0] + (0.12 + 0.76 * k / max(n_sens - 1, 1)) * (seg[1] - seg[0])
             ax.text(at[0], at[1], comp.name, fontsize=6, color="#1f3f7f", zorder=7,
                     bbox={"fc": "w", "ec": "none", "pad": 0.5, "alpha": 0.8})
-    _decorate(ax, scn, f"(a) {n_sens} sensors")
+    decorate_workspace(ax, scn, f"(a) {n_sens} sensors")
     plot_regions(scn, rmap, fig.add_subplot(gs[0, 1]), table=table,
                  title=f"(b) projected policy, {rmap.n_regions} regions")
     ax_dd, ax_c = fig.add_subplot(gs[0, 2]), fig.add_subplot(gs[0, 3])
@@ -250,19 +257,6 @@ def design_figure(scn: Scenario, name: str, rmap: RegionMap, table: Mapping[int,
     fig.suptitle(f"{name} design" + (f" — {summary}" if summary else ""), fontsize=10)
     fig.tight_layout()
     return fig
-
-
-def _bar(ax, names: Sequence[str], values: Sequence[float | None], title: str, fmt: str):
-    vals = [np.nan if v is None else float(v) for v in values]
-    bars = ax.bar(range(len(names)), vals, color="#7f9fbf", edgecolor="k", lw=0.5)
-    for b, v in zip(bars, vals, strict=True):
-        if np.isfinite(v):
-            ax.text(b.get_x() + b.get_width() / 2, b.get_height(), format(v, fmt),
-                    ha="center", va="bottom", fontsize=7)
-    ax.set_xticks(range(len(names)), names, fontsize=7)
-    ax.tick_params(axis="y", labelsize=7)
-    ax.set_title(title, fontsize=9)
-    ax.margins(y=0.18)
 
 
 def designs_figure(scn: Scenario, columns: Sequence[tuple[str, Policy, object]]):
@@ -289,11 +283,11 @@ def designs_figure(scn: Scenario, columns: Sequence[tuple[str, Policy, object]])
     names = [c[0] for c in columns]
     evs = [c[2] for c in columns]
     third = k
-    _bar(fig.add_subplot(gs[3, 0:third]), names, [e.entropy_nats for e in evs],
-         "(c) graph entropy h (nats)", ".2f")
-    _bar(fig.add_subplot(gs[3, third:2 * third]), names, [e.kl_nats for e in evs],
-         "(e) K-L divergence (nats)", ".3f")
-    _bar(fig.add_subplot(gs[3, 2 * third:3 * third]), names,
-         [e.mean_final_distance for e in evs], "(f) mean final distance", ".3f")
+    plot_bars(fig.add_subplot(gs[3, 0:third]), names, [e.entropy_nats for e in evs],
+              "(c) graph entropy h (nats)", ".2f")
+    plot_bars(fig.add_subplot(gs[3, third:2 * third]), names, [e.kl_nats for e in evs],
+              "(e) K-L divergence (nats)", ".3f")
+    plot_bars(fig.add_subplot(gs[3, 2 * third:3 * third]), names,
+              [e.mean_final_distance for e in evs], "(f) mean final distance", ".3f")
     fig.tight_layout()
     return fig

@@ -8,7 +8,6 @@ of it for ``reproduce``.
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..io import relative_path
 from ..metrics import ideal_reference
 from ..scenario import Scenario
 from ..synthesis.sensing_first import (
@@ -83,15 +83,6 @@ def write_figures(scn: Scenario, result: SensingFirstResult, fig_dir: str | Path
         sensing_designs_figure(scn, syn.regions, syn.policy, result.evaluation, designs),
         fig_dir / FIGURES["fig14"])
     return out
-
-
-def _rel(path: Path, root: Path | None) -> str:
-    if root is None:
-        return str(path)
-    try:
-        return os.path.relpath(path, root)
-    except ValueError:
-        return str(path)
 
 
 def _trend(result: SensingFirstResult) -> dict:
@@ -165,7 +156,7 @@ def metrics_of(scn: Scenario, result: SensingFirstResult, *, root: Path | None =
     doc["continuous"]["occupancy"] = occupancy(scn, result.evaluation.histogram, ref)
     for name, p in result.projections.items():
         entry = doc["projections"][name]
-        entry["files"] = {k: _rel(v, root) for k, v in p.files.items()}
+        entry["files"] = {k: relative_path(v, root) for k, v in p.files.items()}
         entry["occupancy"] = occupancy(scn, p.evaluation.histogram, ref)
         if recheck:
             entry["closed_loop_recheck"] = _recheck(scn, result, p)

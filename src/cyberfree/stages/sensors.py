@@ -7,7 +7,6 @@ re-check, exports); :func:`run_stage` runs the three named designs for ``reprodu
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
@@ -16,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..io import relative_path
 from ..metrics import Evaluation, evaluate, ideal_reference
 from ..policies import Policy, RegionPolicy
 from ..scenario import Scenario
@@ -198,17 +198,8 @@ class SensorDesign:
                 "entropy_nats": it.entropy_nats, "kl_nats": it.kl_nats,
                 "mean_cost": it.mean_cost, "mean_final_distance": it.mean_final_distance}
         if self.files:
-            out["files"] = {k: _rel(v, root) for k, v in self.files.items()}
+            out["files"] = {k: relative_path(v, root) for k, v in self.files.items()}
         return out
-
-
-def _rel(path: Path, root: Path | None) -> str:
-    if root is None:
-        return str(path)
-    try:
-        return os.path.relpath(path, root)
-    except ValueError:
-        return str(path)
 
 
 def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None, *,

@@ -321,6 +321,18 @@ def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, s
 
 
 @njit(cache=True, inline="always")
+def _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2):
+    """Mark live lanes within δ of the goal as done at step k; return how many arrived."""
+    arrived = 0
+    for lane in range(m):
+        if live[lane] and (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2 < delta2:
+            live[lane] = False
+            done_at[lane] = k
+            arrived += 1
+    return arrived
+
+
+@njit(cache=True, inline="always")
 def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, raster, rbox,
                        sens, table, src, osens, otable, ocodes, oacts, acts, goal):
     """Goal mode (SPEC §11) under a lookup policy: advance lanes until within δ of the goal."""
@@ -330,12 +342,7 @@ def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, ra
     delta2 = fpar[F_DELTA] ** 2
     nlive = m
     for k in range(steps):
-        for lane in range(m):
-            if live[lane]:
-                if (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2 < delta2:
-                    live[lane] = False
-                    done_at[lane] = k
-                    nlive -= 1
+        nlive -= _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2)
         if nlive == 0:
             return
         for lane in range(m):
@@ -446,13 +453,7 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
             nlive = m
             for k in range(0 if (fast or fast_goal) else steps):
                 if goalmode:
-                    for lane in range(m):
-                        if live[lane]:
-                            d2 = (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2
-                            if d2 < delta2:
-                                live[lane] = False
-                                done_at[lane] = k
-                                nlive -= 1
+                    nlive -= _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2)
                     if nlive == 0:
                         break
                 for lane in range(m):

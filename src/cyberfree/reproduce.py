@@ -37,6 +37,25 @@ class Reproduction:
     def report(self) -> Path:
         return self.out / "report.html"
 
+    def summary_text(self) -> str:
+        """Every design's numbers and the paper-vs-measured verdicts, as terminal text."""
+        from .report.comparison import design_summary
+        from .report.html import format_value
+
+        rows = design_summary(self.metrics)
+        cols = ["design", "regions", "h (nats)", "gates", "KL (nats)", "mean cost",
+                "final distance"]
+        cells = [[format_value(r.get(c)) for c in cols] for r in rows]
+        widths = [max(len(c), *(len(row[i]) for row in cells)) for i, c in enumerate(cols)]
+        lines = ["  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True))]
+        lines += ["  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True))
+                  for row in cells]
+        verdicts = [r["verdict"] for r in self.metrics.get("paper_comparison", [])]
+        same = sum(v == "reproduced" for v in verdicts)
+        lines.append(f"\npaper claims: {same} of {len(verdicts)} reproduced, "
+                     f"{len(verdicts) - same} differ (reasons in the report)")
+        return "\n".join(lines)
+
 
 def _check_out(out: Path) -> None:
     if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / MARKER).exists())):

@@ -124,7 +124,8 @@ def reproduce(out, seed, quick, scenario) -> None:
         result = run_reproduction(scn, out, seed=seed, quick=quick, echo=click.echo)
     except OutputDirError as err:
         raise InputError(str(err)) from None
-    click.echo(f"report: {result.report}")
+    click.echo("\n" + result.summary_text())
+    click.echo(f"\nreport: {result.report}")
 
 
 @main.group()

@@ -19,7 +19,7 @@ from .comparison import design_summary, paper_comparison
 if TYPE_CHECKING:
     from ..reproduce import Reproduction
 
-__all__ = ["write_report", "report_blocks"]
+__all__ = ["write_report", "report_blocks", "format_value"]
 
 _CSS = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;
 color:#222}table{border-collapse:collapse;margin:1em 0;font-size:.9em}td,th{border:1px solid
@@ -28,7 +28,8 @@ figure{margin:1em 0}img{max-width:100%}figcaption{font-size:.85em;color:#555}
 .differs{color:#a40}.reproduced{color:#070}"""
 
 
-def _fmt(v) -> str:
+def format_value(v) -> str:
+    """A value as table text: 4 significant digits, '–' for none."""
     if v is None:
         return "–"
     if isinstance(v, float):
@@ -40,7 +41,7 @@ def _fmt(v) -> str:
 
 def _table(rows: list[dict], columns: list[str] | None = None) -> tuple:
     columns = columns or (list(rows[0]) if rows else [])
-    return ("table", columns, [[_fmt(r.get(c)) for c in columns] for r in rows])
+    return ("table", columns, [[format_value(r.get(c)) for c in columns] for r in rows])
 
 
 def report_blocks(rep: Reproduction, scn: Scenario) -> list[tuple]:
@@ -73,22 +74,23 @@ def report_blocks(rep: Reproduction, scn: Scenario) -> list[tuple]:
     if af:
         fin = af["iterations"][-1]
         ctrl = m.get("controllers", {})
-        null_cost = _fmt(ctrl.get("zero", {}).get("mean_cost"))
-        mpc_cost = _fmt(ctrl.get("mpc", {}).get("mean_cost"))
+        null_cost = format_value(ctrl.get("zero", {}).get("mean_cost"))
+        mpc_cost = format_value(ctrl.get("mpc", {}).get("mean_cost"))
         b += [
             ("h", 2, "Sec. V: actuation first (Algorithm 1)"),
             ("p", f"From the null policy, {len(af['iterations']) - 1} accepted iterations; "
                   f"stopped because {af['stop_reason']}. The final policy costs "
-                  f"{_fmt(fin.get('eval_cost', fin['mean_cost']))} on the evaluation starts "
+                  f"{format_value(fin.get('eval_cost', fin['mean_cost']))} on the evaluation "
+                  "starts "
                   f"(null policy {null_cost}, MPC {mpc_cost}) with "
-                  f"{fin['nodes']} FSM nodes, h = {_fmt(fin['entropy_nats'])} nats and "
-                  f"KL = {_fmt(fin['kl_nats'])} nats. J in the table is the line-search "
+                  f"{fin['nodes']} FSM nodes, h = {format_value(fin['entropy_nats'])} nats and "
+                  f"KL = {format_value(fin['kl_nats'])} nats. J in the table is the line-search "
                   "objective (its own 200 starts); 'eval_cost' is over the evaluation starts."),
             _table(af["iterations"], ["k", "gamma", "mean_cost", "eval_cost", "entropy_nats",
                                       "nodes", "kl_nats", "mean_final_distance"]),
             ("fig", "fig3_line_search", "Fig. 3: σ − γ·d along a line for three step sizes"),
             ("fig", "fig4_chattering", f"Fig. 4: the chattering policy, h = "
-                                       f"{_fmt(af['chattering']['entropy_nats'])} nats"),
+                                       f"{format_value(af['chattering']['entropy_nats'])} nats"),
             ("fig", "fig5_actuation_first", "Fig. 5: the iterates of Algorithm 1"),
         ]
     b += _sensor_blocks(m) + _sensing_blocks(m)

@@ -115,20 +115,6 @@ def _bin(hist, c, x, y, hbox):
 
 
 @njit(cache=True)
-def _hold_cost(x, y, vx, vy, a, H, acts, fpar, goal, Q, P1):
-    """Cost of holding actuator ``a`` for H steps from a state: Σ dt·ℓ + m (SPEC §3)."""
-    dt = fpar[F_DT]
-    vmax = fpar[F_VMAX]
-    eps2 = fpar[F_EPS] ** 2
-    J = 0.0
-    for _ in range(H):
-        ax, ay = _accel(x, y, acts, a, eps2)
-        x, y, vx, vy = _step(x, y, vx, vy, ax, ay, dt, vmax)
-        J += dt * _quad(Q, x - goal[0], y - goal[1], vx - goal[2], vy - goal[3])
-    return J + _quad(P1, x - goal[0], y - goal[1], vx - goal[2], vy - goal[3])
-
-
-@njit(cache=True)
 def _mig(s0, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, modes,
          goal, Q, P1, nominal_fixed, out):
     """Mode insertion gradient d_i(s0) for every actuator in ``modes`` (SPEC §4, Eq. 7-8).

@@ -9,7 +9,7 @@ actuator index *is* the mode number (0 = σ0, n = attraction to source n).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -62,7 +62,6 @@ class Plan:
 class Policy(ABC):
     """A map from state to actuator. Concrete policies are small frozen dataclasses."""
 
-    #: graph-entropy nodes are sensor regions (True) or equal-mode raster areas (False)
     @abstractmethod
     def plan(self, scn: Scenario) -> Plan:
         """Lower the policy to kernel arrays for scenario ``scn``."""
@@ -250,8 +249,3 @@ def load_policy(path: str | Path) -> RasterPolicy:
         if str(data["kind"]) != "raster":
             raise ValueError(f"{path}: unknown policy kind {data['kind']}")
         return RasterPolicy(data["modes"], data["bounds"])
-
-
-def table_from_sequence(codes: Sequence[int], modes: Sequence[int]) -> dict[int, int]:
-    """A region table from parallel sequences of codes and modes."""
-    return {int(c): int(m) for c, m in zip(codes, modes, strict=True)}

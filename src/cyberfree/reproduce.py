@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 import tempfile
 import time
@@ -212,7 +211,3 @@ def _controllers_stage(scn: Scenario, fig_dir: Path, progress: Callable[[str], N
         plot_policy_map(scn, controller_policy("zero"), title="null policy σ0"),
         fig_dir / "policy_zero")
     return {ev.name: ev.to_dict() for ev in evs}, figures
-
-
-def load_metrics(out: str | Path) -> dict:
-    return json.loads((Path(out) / "metrics.json").read_text())

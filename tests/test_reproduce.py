@@ -75,3 +75,19 @@ def test_interrupted_run_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         run_reproduction(paper_scenario(), tmp_path / "out", quick=True, echo=lambda _m: None)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_reproduction_of_another_cell(tmp_path):
+    """Four sources in a square: named designs that need absent sources are skipped, the
+    actuator subsets follow the scenario, and every other section is still written."""
+    scn = paper_scenario().with_changes(
+        name="square4", workspace={"x": [0.0, 5.0], "y": [0.0, 5.0]},
+        sources={"positions": [[1.0, 1.0], [4.0, 1.0], [1.0, 4.0], [4.0, 4.0]]},
+        goal={"state": [2.5, 3.0, 0.0, 0.0]},
+        montecarlo={"n_eval": 60, "n_line_search": 30, "n_projection": 15})
+    rep = run_reproduction(scn, tmp_path / "square", quick=True, echo=lambda _m: None)
+    m = rep.metrics
+    assert m["sensors"]["comparators"] == 6 and m["sensors"]["skipped_designs"] == ["low"]
+    assert set(m["projections"]) == {"medium", "high"}
+    assert set(m["sensing_first"]["projections"]) == {"1,2,3,4", "1,2,3", "1,4"}
+    assert rep.report.is_file()

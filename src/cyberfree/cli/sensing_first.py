@@ -25,11 +25,16 @@ from ._common import InputError, dump, json_option, scenario_option, user_errors
 @user_errors
 def command(actuators, iterate, scenario, out, as_json) -> None:
     """Sensing first: a source location per sensed region, then projection onto actuators."""
-    from ..synthesis.sensing_first import DEFAULT_ACTUATORS, ActuatorError, parse_actuators
+    from ..synthesis.sensing_first import (
+        ActuatorError,
+        default_actuator_subsets,
+        parse_actuators,
+    )
 
     scn = load_scenario(scenario)
     try:
-        subsets = parse_actuators(DEFAULT_ACTUATORS if actuators is None else actuators, scn)
+        subsets = parse_actuators(
+            default_actuator_subsets(scn) if actuators is None else actuators, scn)
     except ActuatorError as err:
         raise InputError(f"--actuators: {err}") from None
     if out is not None and out.exists() and not out.is_dir():

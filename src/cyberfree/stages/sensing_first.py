@@ -19,7 +19,6 @@ from ..io import relative_path
 from ..metrics import ideal_reference
 from ..scenario import Scenario
 from ..synthesis.sensing_first import (
-    DEFAULT_ACTUATORS,
     SensingFirstResult,
     sensing_first,
 )
@@ -32,7 +31,7 @@ FIGURES = {"fig12": "fig12_sensing_first_regions", "fig13": "fig13_source_locati
            "fig14": "fig14_sensing_first_designs"}
 
 
-def compute(scn: Scenario, actuators: str | Sequence = DEFAULT_ACTUATORS, *,
+def compute(scn: Scenario, actuators: str | Sequence | None = None, *,
             hw_dir: str | Path | None = None, iterate: bool = False,
             progress: Callable[[str], None] | None = None, **options: Any
             ) -> SensingFirstResult:

@@ -349,9 +349,13 @@ def run_stage(scn: Scenario, reference_policy: Policy | None, fig_dir: Path, hw_
     echo(f"sensors: {summary['comparators']} comparators, {summary['distinct']} distinct; "
          f"regions low/medium/high = {summary['regions']['low']}/"
          f"{summary['regions']['medium']}/{summary['regions']['high']} "
-         f"(paper: medium 9, high 32)")
+         f"(paper scenario in the paper: medium 9, high 32)")
     designs: dict[str, SensorDesign] = {}
-    for name in ("low", "medium", "high"):
+    fitting = [n for n in ("low", "medium", "high") if summary["regions"][n] is not None]
+    summary["skipped_designs"] = [n for n in ("low", "medium", "high") if n not in fitting]
+    for name in summary["skipped_designs"]:
+        echo(f"  {name}: skipped, its comparators name sources this scenario does not have")
+    for name in fitting:
         d = project_design(scn, name, reference_policy, out=hw_dir / name, name=name,
                            iterate=iterate, max_rounds=max_rounds, figures=False,
                            reference_label=label)
@@ -378,13 +382,16 @@ def run_stage(scn: Scenario, reference_policy: Policy | None, fig_dir: Path, hw_
         sensor_library_figure(scn, med, region_map(scn, med), region_map(scn, high),
                               equivalence_classes(scn)), fig_dir / FIGURES["fig7"])
     for key, name in (("fig9", "low"), ("fig10", "high"), ("medium", "medium")):
+        if name not in designs:
+            continue
         d = designs[name]
         stem = FIGURES[key]
         figures[stem] = save_figure(
             design_figure(scn, name, d.region_map, d.table, logic=d.logic,
                           summary=_caption(d)), fig_dir / stem)
     cols = [("reference", reference_policy, ref_ev)] + [
-        (n, designs[n].policy, designs[n].evaluation) for n in ("high", "medium", "low")]
+        (n, designs[n].policy, designs[n].evaluation) for n in ("high", "medium", "low")
+        if n in designs]
     figures[FIGURES["fig11"]] = save_figure(designs_figure(scn, cols), fig_dir / FIGURES["fig11"])
     summary["seconds"] = {"designs": t1 - t0, "figures": time.perf_counter() - t1}
     return summary, projections, figures

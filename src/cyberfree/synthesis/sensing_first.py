@@ -44,6 +44,7 @@ from ..sensors import (
 __all__ = [
     "ActuatorError",
     "DEFAULT_ACTUATORS",
+    "default_actuator_subsets",
     "SensingFirstSynthesis",
     "SensingFirstProjection",
     "SensingFirstResult",
@@ -58,6 +59,15 @@ __all__ = [
 
 #: the paper's three actuator subsets (Fig. 13 right, Fig. 14)
 DEFAULT_ACTUATORS: tuple[str, ...] = ("1,2,3,4,5,6", "1,2,3", "1,4")
+
+
+def default_actuator_subsets(scn: Scenario) -> tuple[tuple[int, ...], ...]:
+    """The paper's subsets generalised: every source, then {1, 2, 3} and {1, 4} where the
+    scenario has those sources (on the paper scenario: exactly DEFAULT_ACTUATORS)."""
+    n = scn.n_sources
+    out = [tuple(range(1, n + 1))]
+    out += [s for s in ((1, 2, 3), (1, 4)) if max(s) <= n and s not in out]
+    return tuple(out)
 
 _IDS_RE = re.compile(r"^\s*\d+\s*(,\s*\d+\s*)*$")
 
@@ -581,7 +591,7 @@ class SensingFirstResult:
 
 def sensing_first(
     scn: Scenario,
-    actuators: str | Sequence[str | Sequence[int]] = DEFAULT_ACTUATORS,
+    actuators: str | Sequence[str | Sequence[int]] | None = None,
     *,
     synthesis: SensingFirstSynthesis | None = None,
     sensors: Sequence[Comparator] | None = None,
@@ -617,7 +627,8 @@ def sensing_first(
     from ..hardware import check_hardware, design_from_policy, export_design
     from .projection import project
 
-    subsets = parse_actuators(actuators, scn)
+    subsets = parse_actuators(default_actuator_subsets(scn) if actuators is None else actuators,
+                              scn)
     say = progress or (lambda _msg: None)
     syn = synthesis or continuous_region_policy(scn, sensors, n_per_region=n_per_region,
                                                 seed=seed, progress=progress, **search)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-BLOCK = 16  # lanes advanced in lockstep
+BLOCK = 64  # lanes advanced in lockstep (64 measured fastest here: 32 and 16 are 1-20 % slower)
 N_CHUNKS = 64  # fixed work partition: results never depend on the thread count
 
 # Policy tags (``ipar[I_BASE]``)
@@ -284,21 +284,88 @@ def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, ota
 
 
 @njit(cache=True, inline="always")
+def _codes_from(d2, sens, n, out):
+    """Region codes of n lanes from their squared source distances ``d2`` (SPEC §10)."""
+    for lane in range(n):
+        out[lane] = 0
+    for q in range(sens.shape[0]):
+        i = sens[q, 0]
+        j = sens[q, 1]
+        for lane in range(n):
+            if d2[i, lane] < d2[j, lane]:
+                out[lane] |= 1 << q
+
+
+@njit(cache=True, inline="always")
+def _block_actuators(xs, ys, n, ipar, raster, rbox, sens, table, src, osens, otable, ocodes,
+                     oacts, eps2, d2, cb, co, acc, same):
+    """Actuator of each of n lanes under a lookup policy, computed a block at a time.
+
+    Same result as :func:`_lookup` lane by lane, but the squared distance to every source is
+    computed once per lane and shared by all comparators (and by base and override codes),
+    in loops over lanes the compiler vectorises.
+    """
+    override = ipar[I_OVERRIDE]
+    region = ipar[I_BASE] == BASE_REGION
+    if region or override != 0:
+        for u in range(src.shape[0]):
+            sx = src[u, 0]
+            sy = src[u, 1]
+            for lane in range(n):
+                d2[u, lane] = max((xs[lane] - sx) ** 2 + (ys[lane] - sy) ** 2, eps2)
+    if region:
+        _codes_from(d2, sens, n, cb)
+        for lane in range(n):
+            acc[lane] = table[cb[lane]]
+    else:
+        nx = raster.shape[0]
+        ny = raster.shape[1]
+        for lane in range(n):
+            fx = min(max((xs[lane] - rbox[0]) * rbox[2], 0.0), nx - 1.0)
+            fy = min(max((ys[lane] - rbox[1]) * rbox[3], 0.0), ny - 1.0)
+            acc[lane] = raster[int(fx), int(fy)]
+    if override != 0:
+        if same:  # the override reads the same sensors as the policy: same codes
+            for lane in range(n):
+                co[lane] = cb[lane]
+        else:
+            _codes_from(d2, osens, n, co)
+        for lane in range(n):
+            if override == 1:
+                a = otable[co[lane]]
+            else:
+                a = oacts[lane] if co[lane] == ocodes[lane] else -1
+            if a >= 0:
+                acc[lane] = a
+
+
+@njit(cache=True, inline="always")
 def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, sens, table,
-                        src, osens, otable, ocodes, oacts, acts, goal, Q):
+                        src, osens, otable, ocodes, oacts, acts, goal, Q, dsrc, cb, co, acc,
+                        same):
     """Advance one full block of lanes for ``steps`` steps under a lookup policy."""
     dt = fpar[F_DT]
     vmax = fpar[F_VMAX]
     eps2 = fpar[F_EPS] ** 2
     g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
+    tx = np.empty(BLOCK)
+    ty = np.empty(BLOCK)
+    tw = np.empty(BLOCK)
     for _ in range(steps):
+        _block_actuators(xs, ys, BLOCK, ipar, raster, rbox, sens, table, src, osens, otable,
+                         ocodes, oacts, eps2, dsrc, cb, co, acc, same)
+        for lane in range(BLOCK):  # gather first, so the step below is pure arithmetic
+            tx[lane] = acts[acc[lane], 0]
+            ty[lane] = acts[acc[lane], 1]
+            tw[lane] = acts[acc[lane], 2]
         for lane in range(BLOCK):
             x = xs[lane]
             y = ys[lane]
-            a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable,
-                        ocodes[lane], oacts[lane], eps2)
-            ax, ay = _accel(x, y, acts, a, eps2)
-            x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], ax, ay, dt, vmax)
+            dx = tx[lane] - x
+            dy = ty[lane] - y
+            inv = tw[lane] / max(dx * dx + dy * dy, eps2)
+            x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _sign(dx), inv * _sign(dy),
+                                 dt, vmax)
             xs[lane] = x
             ys[lane] = y
             vxs[lane] = vx
@@ -320,7 +387,8 @@ def _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2):
 
 @njit(cache=True, inline="always")
 def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, raster, rbox,
-                       sens, table, src, osens, otable, ocodes, oacts, acts, goal):
+                       sens, table, src, osens, otable, ocodes, oacts, acts, goal, dsrc, cb, co,
+                       acc, same):
     """Goal mode (SPEC §11) under a lookup policy: advance lanes until within δ of the goal."""
     dt = fpar[F_DT]
     vmax = fpar[F_VMAX]
@@ -331,13 +399,13 @@ def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, ra
         nlive -= _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2)
         if nlive == 0:
             return
+        _block_actuators(xs, ys, m, ipar, raster, rbox, sens, table, src, osens, otable,
+                         ocodes, oacts, eps2, dsrc, cb, co, acc, same)
         for lane in range(m):
             if live[lane]:
                 x = xs[lane]
                 y = ys[lane]
-                a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable,
-                            ocodes[lane], oacts[lane], eps2)
-                ax, ay = _accel(x, y, acts, a, eps2)
+                ax, ay = _accel(x, y, acts, acc[lane], eps2)
                 xs[lane], ys[lane], vxs[lane], vys[lane] = _step(x, y, vxs[lane], vys[lane],
                                                                  ax, ay, dt, vmax)
 
@@ -373,6 +441,9 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
     final = np.empty((n, 4))
     taken = np.zeros(n, np.int64)
     per_traj = ipar[I_OVERRIDE] == 2
+    # an override on the policy's own sensors reuses the policy's region codes
+    same = (ipar[I_BASE] == BASE_REGION and sens.shape[0] == osens.shape[0]
+            and np.all(sens == osens))
     nblocks = (n + BLOCK - 1) // BLOCK
     # common case: fixed horizon, lookup policy, nothing recorded per step
     lookup_only = (not do_hist and not do_traj and ipar[I_BASE] <= BASE_REGION
@@ -399,6 +470,9 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
                 cand_xyw[r, q] = acts[cands[q], r]
         ocodes = np.full(BLOCK, -1, np.int64)
         oacts = np.full(BLOCK, -1, np.int64)
+        dsrc = np.empty((src.shape[0], BLOCK))  # squared distance of each lane to each source
+        cb = np.empty(BLOCK, np.int64)
+        co = np.empty(BLOCK, np.int64)
         for b in range(b_lo, b_hi):
             i0 = b * BLOCK
             m = min(BLOCK, n - i0)
@@ -431,11 +505,11 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
                     oacts[lane] = oacts[0]
                 _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox,
                                     sens, table, src, osens, otable, ocodes, oacts, acts, goal,
-                                    Q)
+                                    Q, dsrc, cb, co, acc, same)
             if fast_goal:
                 _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar,
                                    raster, rbox, sens, table, src, osens, otable, ocodes,
-                                   oacts, acts, goal)
+                                   oacts, acts, goal, dsrc, cb, co, acc, same)
             nlive = m
             for k in range(0 if (fast or fast_goal) else steps):
                 if goalmode:

@@ -78,6 +78,32 @@ def kernel_args(scn: Scenario, plan: Plan, *, steps: int | None = None,
             "src": np.ascontiguousarray(scn.source_xy)}
 
 
+def _with_inside(scn: Scenario, plan: Plan, n: int, sensors: Sequence[Comparator],
+                 codes: np.ndarray, targets: np.ndarray) -> tuple[Plan, np.ndarray]:
+    """The plan with the per-trajectory targets appended as actuators, and the kernel's
+    (code, actuator) rows."""
+    if plan.override:
+        raise ValueError("a policy with a region override cannot take 'inside' as well")
+    codes = np.asarray(codes, dtype=np.int64)
+    targets = np.asarray(targets)
+    if codes.shape != (n,) or len(targets) != n:
+        raise ValueError(f"inside codes and targets need one entry per start ({n})")
+    if targets.ndim == 1:  # discrete modes
+        modes = targets.astype(np.int64)
+        if modes.min(initial=0) < 0 or modes.max(initial=0) > scn.n_sources:
+            raise ValueError(f"inside modes must be in 0..{scn.n_sources}")
+        extra, index = mode_actuators(scn), modes
+    elif targets.shape == (n, 2):  # source locations: one actuator per distinct location
+        locations, index = np.unique(targets.astype(np.float64), axis=0, return_inverse=True)
+        extra = np.column_stack([locations, np.ones(len(locations))])
+    else:
+        raise ValueError("inside targets must be modes (n,) or locations (n, 2)")
+    oinside = np.column_stack([codes, index.reshape(-1) + len(plan.acts)]).astype(np.int64)
+    plan = replace(plan, acts=np.concatenate([plan.acts, extra]),
+                   osens=sensor_pairs(sensors), override=True)
+    return plan, oinside
+
+
 def rollout(
     scn: Scenario,
     policy: Policy | Plan,
@@ -102,27 +128,18 @@ def rollout(
     hold, n_hold : per-trajectory actuator forced for the first ``n_hold`` steps (-1: none).
     goal_delta : goal mode of Algorithm 2 (SPEC §11): stop within δ of the goal; cost is
         time to goal, or ``steps·dt + penalty·distance`` when not reached.
-    inside : ``(sensors, codes, modes)``, one code and mode per trajectory: trajectory i
-        applies discrete mode ``modes[i]`` while its region code under ``sensors`` is
-        ``codes[i]``, the policy elsewhere (the inner loop of Algorithm 2, batched).
+    inside : ``(sensors, codes, targets)``, one code and target per trajectory: trajectory i
+        is driven by ``targets[i]`` while its region code under ``sensors`` is ``codes[i]``,
+        by the policy elsewhere. A target is a discrete mode (integer array (n,): the inner
+        loop of Algorithm 2, batched) or a source location (array (n, 2): candidate
+        locations of a region in sensing first, SPEC §12).
     """
     plan = policy if isinstance(policy, Plan) else policy.plan(scn)
     starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 4))
     n = len(starts)
     oinside = np.zeros((0, 2), np.int64)
     if inside is not None:
-        if plan.override:
-            raise ValueError("a policy with a region override cannot take 'inside' as well")
-        sensors, codes, modes = inside
-        codes = np.asarray(codes, dtype=np.int64)
-        modes = np.asarray(modes, dtype=np.int64)
-        if codes.shape != (n,) or modes.shape != (n,):
-            raise ValueError(f"inside codes and modes need one entry per start ({n})")
-        if modes.min(initial=0) < 0 or modes.max(initial=0) > scn.n_sources:
-            raise ValueError(f"inside modes must be in 0..{scn.n_sources}")
-        oinside = np.column_stack([codes, modes + len(plan.acts)])
-        plan = replace(plan, acts=np.concatenate([plan.acts, mode_actuators(scn)]),
-                       osens=sensor_pairs(sensors), override=True)
+        plan, oinside = _with_inside(scn, plan, n, *inside)
     args = kernel_args(scn, plan, steps=steps, goal_delta=goal_delta, penalty=penalty,
                        n_hold=n_hold, per_trajectory=inside is not None)
     nsteps = int(args["ipar"][K.I_STEPS])

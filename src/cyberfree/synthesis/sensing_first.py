@@ -6,10 +6,8 @@ the workspace. The locations are found by coordinate sweeps: every region starts
 at the goal; in a sweep each region in turn takes the location that minimises the mean
 episode cost of seeded rollouts starting inside it, the other regions held fixed; the
 sweeps stop when no location moves more than ``tol``. The search over one region's
-location is batched: all candidate locations of a round are scored by one compiled,
-parallel call (:func:`region_location_costs`, a lockstep kernel built from the shared
-dynamics helpers of :mod:`cyberfree.kernels`, bit-identical to
-:func:`cyberfree.simulate.rollout`).
+location is batched: all candidate locations of a round are scored by one call of the
+shared compiled rollout kernel (:func:`region_location_costs`).
 
 The continuous policy is then projected (Algorithm 2, :mod:`cyberfree.synthesis.projection`)
 onto actuator subsets of the library, σ0 always included, and every design is evaluated
@@ -26,9 +24,7 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
 
-from .. import kernels as K
 from ..metrics import Evaluation, evaluate
 from ..policies import ContinuousRegionPolicy, RegionPolicy
 from ..scenario import Scenario
@@ -38,8 +34,8 @@ from ..sensors import (
     distinct_comparators,
     region_map,
     sample_in_regions,
-    sensor_pairs,
 )
+from ..simulate import rollout
 
 __all__ = [
     "ActuatorError",
@@ -145,135 +141,25 @@ def _policy(sensors: tuple[Comparator, ...], codes: np.ndarray,
                                             for c, p in zip(codes, xy, strict=True)})
 
 
-#: lanes advanced in lockstep by the candidate kernel; wider than the shared kernel's block
-#: because its passes are branch-light (64 lanes measured ~1.6x faster than 16 here)
-LANES = 64
-
-
-@njit(cache=True, parallel=True)
-def _candidate_costs(starts, cand, code_r, table, acts, used, col, steps, dt, vmax, eps2,
-                     goal, Q, P1):
-    """Episode cost of every (candidate, start) pair, shape (K, N) (SPEC §2 cost).
-
-    Trajectory (k, i) starts at ``starts[i]`` and follows the region policy ``table`` /
-    ``acts`` except that, while its region code is ``code_r``, it is attracted to
-    ``cand[k]``. The K·N trajectories, candidate-major, advance in lockstep blocks of
-    ``LANES`` with structure-of-arrays passes (distances, code bits, target, step);
-    ``prange`` runs over blocks and every trajectory is independent of the others, so the
-    result does not depend on the thread count. Region codes use the same distance
-    expression and clamp as :func:`cyberfree.kernels._code`, and the step and cost are
-    ``kernels._step`` and ``kernels._quad``: costs equal :func:`cyberfree.simulate.rollout`'s
-    bit for bit.
-    """
-    n = starts.shape[0]
-    nk = cand.shape[0]
-    total = n * nk
-    nu = used.shape[0]
-    ns = col.shape[0]
-    B = LANES
-    nblocks = (total + B - 1) // B
-    out = np.empty(total)
-    g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
-    for blk in prange(nblocks):
-        t0 = blk * B
-        m = min(B, total - t0)
-        xs = np.empty(B)
-        ys = np.empty(B)
-        vxs = np.empty(B)
-        vys = np.empty(B)
-        cxs = np.empty(B)
-        cys = np.empty(B)
-        Js = np.zeros(B)
-        tx = np.empty(B)
-        ty = np.empty(B)
-        tw = np.empty(B)
-        codes = np.empty(B, np.int64)
-        d2 = np.empty((nu, B))
-        for lane in range(B):
-            t = t0 + min(lane, m - 1)  # pad a short last block with copies; dropped below
-            k = t // n
-            i = t - k * n
-            xs[lane] = starts[i, 0]
-            ys[lane] = starts[i, 1]
-            vxs[lane] = starts[i, 2]
-            vys[lane] = starts[i, 3]
-            cxs[lane] = cand[k, 0]
-            cys[lane] = cand[k, 1]
-        for _ in range(steps):
-            for u in range(nu):
-                ux = used[u, 0]
-                uy = used[u, 1]
-                for lane in range(B):
-                    d2[u, lane] = max((xs[lane] - ux) ** 2 + (ys[lane] - uy) ** 2, eps2)
-            for lane in range(B):
-                codes[lane] = 0
-            for q in range(ns):
-                c0 = col[q, 0]
-                c1 = col[q, 1]
-                bit = np.int64(1) << q
-                for lane in range(B):
-                    if d2[c0, lane] < d2[c1, lane]:
-                        codes[lane] |= bit
-            for lane in range(B):
-                code = codes[lane]
-                a = table[code]
-                if code == code_r:
-                    tx[lane] = cxs[lane]
-                    ty[lane] = cys[lane]
-                    tw[lane] = 1.0
-                else:
-                    tx[lane] = acts[a, 0]
-                    ty[lane] = acts[a, 1]
-                    tw[lane] = acts[a, 2]
-            for lane in range(B):
-                x = xs[lane]
-                y = ys[lane]
-                dx = tx[lane] - x
-                dy = ty[lane] - y
-                inv = tw[lane] / max(dx * dx + dy * dy, eps2)
-                ax = inv * K._sign(dx)
-                ay = inv * K._sign(dy)
-                x, y, vx, vy = K._step(x, y, vxs[lane], vys[lane], ax, ay, dt, vmax)
-                xs[lane] = x
-                ys[lane] = y
-                vxs[lane] = vx
-                vys[lane] = vy
-                Js[lane] += dt * K._quad(Q, x - g0, y - g1, vx - g2, vy - g3)
-        for lane in range(m):
-            out[t0 + lane] = Js[lane] + K._quad(
-                P1, xs[lane] - g0, ys[lane] - g1, vxs[lane] - g2, vys[lane] - g3)
-    return out.reshape(nk, n)
-
-
-def _sensor_geometry(scn: Scenario, sensors: Sequence[Comparator]):
-    pairs = sensor_pairs(sensors)
-    used_ids = np.unique(pairs)
-    used = np.ascontiguousarray(scn.source_xy[used_ids])
-    col = np.ascontiguousarray(np.searchsorted(used_ids, pairs).astype(np.int64))
-    return used, col
-
-
 def region_location_costs(scn: Scenario, policy: ContinuousRegionPolicy, code: int,
                           starts: np.ndarray, candidates: np.ndarray, *,
                           per_start: bool = False) -> np.ndarray:
     """Mean episode cost of ``starts`` for each candidate location of region ``code``.
 
     Candidate k is the policy with region ``code``'s source moved to ``candidates[k]``,
-    everything else unchanged. All K × N trajectories run in one compiled, parallel call,
-    with the same dynamics, region codes and cost as :func:`cyberfree.simulate.rollout`
-    (bit for bit). Fixed horizon tf, cost ``Σ dt·ℓ + m`` (SPEC §2). Returns shape (K,),
-    or (K, N) per-start costs with ``per_start=True``.
+    everything else unchanged. All K × N trajectories run in one call of the shared
+    compiled rollout kernel (:func:`cyberfree.simulate.rollout` with a per-trajectory
+    location inside the region). Fixed horizon tf, cost ``Σ dt·ℓ + m`` (SPEC §2). Returns
+    shape (K,), or (K, N) per-start costs with ``per_start=True``.
     """
     starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 4))
     cand = np.ascontiguousarray(np.asarray(candidates, dtype=np.float64).reshape(-1, 2))
     if len(starts) == 0 or len(cand) == 0:
         raise ValueError("need at least one start and one candidate location")
-    plan = policy.plan(scn)
-    used, col = _sensor_geometry(scn, policy.sensors)
-    costs = _candidate_costs(starts, cand, np.int64(code), plan.table.astype(np.int64),
-                             np.ascontiguousarray(plan.acts), used, col, scn.steps,
-                             float(scn.dt), float(scn.dynamics.vmax),
-                             float(scn.dynamics.eps) ** 2, scn.goal_state, scn.Q, scn.P1)
+    n, k = len(starts), len(cand)
+    res = rollout(scn, policy, np.tile(starts, (k, 1)),
+                  inside=(policy.sensors, np.full(n * k, code), np.repeat(cand, n, axis=0)))
+    costs = res.cost.reshape(k, n)
     return costs if per_start else costs.mean(axis=1)
 
 

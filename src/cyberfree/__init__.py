@@ -50,7 +50,30 @@ from .simulate import RolloutResult, initial_conditions, rollout
 
 __version__ = "0.1.0"
 
+# Heavier layers (synthesis, hardware, figures, the pipeline) load on first use, so that
+# `import cyberfree` and every CLI command stay quick to start.
+_LAZY = {
+    "actuation_first": "cyberfree.synthesis.line_search",
+    "chattering_policy": "cyberfree.synthesis.chattering",
+    "project": "cyberfree.synthesis.projection",
+    "continuous_region_policy": "cyberfree.synthesis.sensing_first",
+    "sensing_first": "cyberfree.synthesis.sensing_first",
+    "project_design": "cyberfree.stages.sensors",
+    "run_reproduction": "cyberfree.reproduce",
+    "run_bench": "cyberfree.bench",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'cyberfree' has no attribute {name!r}")
+
 __all__ = [
+    "actuation_first", "chattering_policy", "continuous_region_policy", "project",
+    "project_design", "run_bench", "run_reproduction", "sensing_first",
     "MPC", "Comparator", "ContinuousMPC", "ContinuousRegionPolicy", "Evaluation", "FixedMode",
     "GraphEntropy", "Plan", "Policy", "RasterPolicy", "Reference", "RegionMap",
     "RegionOverride", "RegionPolicy", "RolloutResult", "Scenario", "ScenarioError",

@@ -23,8 +23,9 @@ __all__ = ["write_report", "report_blocks", "format_value"]
 
 _CSS = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;
 color:#222}table{border-collapse:collapse;margin:1em 0;font-size:.9em}td,th{border:1px solid
-#bbb;padding:3px 8px;text-align:right}th{background:#eee}td:first-child{text-align:left}
-figure{margin:1em 0}img{max-width:100%}figcaption{font-size:.85em;color:#555}
+#bbb;padding:3px 8px;text-align:left;vertical-align:top}th{background:#eee}td.num{text-align:
+right;white-space:nowrap}figure{display:inline-block;vertical-align:top;margin:.5em;
+max-width:100%}img{max-width:100%}figcaption{font-size:.85em;color:#555;max-width:40em}
 .differs{color:#a40}.reproduced{color:#070}"""
 
 
@@ -189,6 +190,14 @@ def _img_tag(paths: list[Path], name: str) -> str:
     return f'<img alt="{html.escape(name)}" src="data:image/png;base64,{data}">'
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return text == "–"
+    return True
+
+
 def _render_html(blocks: list[tuple], figures: dict[str, list[Path]]) -> str:
     out = ["<!doctype html><html><head><meta charset='utf-8'><title>cyberfree reproduction"
            f"</title><style>{_CSS}</style></head><body>"]
@@ -205,7 +214,8 @@ def _render_html(blocks: list[tuple], figures: dict[str, list[Path]]) -> str:
                 cells = []
                 for c in row:
                     cls = (" class='reproduced'" if c == "reproduced" else
-                           " class='differs'" if c.startswith("differs") else "")
+                           " class='differs'" if c.startswith("differs") else
+                           " class='num'" if _is_number(c) else "")
                     cells.append(f"<td{cls}>{html.escape(c)}</td>")
                 body.append("<tr>" + "".join(cells) + "</tr>")
             out.append(f"<table><tr>{head}</tr>{''.join(body)}</table>")

@@ -14,13 +14,13 @@ from cyberfree.cli import main
 from cyberfree.policies import ContinuousRegionPolicy
 from cyberfree.sensors import parse_sensors, region_map, sample_in_regions
 from cyberfree.simulate import rollout
+from cyberfree.stages.sensing_first import sensing_first
 from cyberfree.synthesis.sensing_first import (
     ActuatorError,
     continuous_region_policy,
     parse_actuators,
     region_location_costs,
     search_location,
-    sensing_first,
 )
 
 BOUNDS = np.array([[0.0, 4.0], [0.0, 6.0]])

@@ -57,7 +57,7 @@ _LAZY = {
     "chattering_policy": "cyberfree.synthesis.chattering",
     "project": "cyberfree.synthesis.projection",
     "continuous_region_policy": "cyberfree.synthesis.sensing_first",
-    "sensing_first": "cyberfree.synthesis.sensing_first",
+    "sensing_first": "cyberfree.stages.sensing_first",
     "project_design": "cyberfree.stages.sensors",
     "run_reproduction": "cyberfree.reproduce",
     "run_bench": "cyberfree.bench",

@@ -10,25 +10,208 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from ..io import relative_path
-from ..metrics import ideal_reference
+from ..metrics import Evaluation, evaluate, ideal_reference
+from ..policies import RegionPolicy
 from ..scenario import Scenario
+from ..sensors import Comparator
 from ..synthesis.sensing_first import (
-    SensingFirstResult,
-    sensing_first,
+    ActuatorError,
+    SensingFirstSynthesis,
+    continuous_region_policy,
+    default_actuator_subsets,
+    parse_actuators,
+    subset_name,
 )
+from .sensors import SensorDesign, project_design
 
-__all__ = ["FIGURES", "compute", "write_figures", "metrics_of", "occupancy", "comparison",
+__all__ = ["FIGURES", "SensingFirstProjection", "SensingFirstResult", "sensing_first",
+           "ActuatorError", "compute", "write_figures", "metrics_of", "occupancy", "comparison",
            "run_stage"]
 
 #: figure key -> file stem
 FIGURES = {"fig12": "fig12_sensing_first_regions", "fig13": "fig13_source_locations",
            "fig14": "fig14_sensing_first_designs"}
+
+
+# ----------------------------------------------------------------------------------------
+# Sensing first end to end: the continuous policy, then each actuator projection as a design
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class SensingFirstProjection:
+    """One projected design (SPEC §12): an actuator subset and the design it became.
+
+    ``design`` is the same :class:`~cyberfree.stages.sensors.SensorDesign` the sensors
+    stage builds (Algorithm 2 against the continuous region policy with modes
+    ``{0} ∪ subset``, evaluation against the continuous-actuation MPC, minimised logic,
+    gate count, bench verdict, closed-loop re-check, hardware export).
+    """
+
+    subset: tuple[int, ...]
+    design: SensorDesign = field(repr=False)
+
+    @property
+    def name(self) -> str:
+        return subset_name(self.subset)
+
+    @property
+    def projection(self):
+        return self.design.projection
+
+    @property
+    def evaluation(self) -> Evaluation:
+        return self.design.evaluation
+
+    @property
+    def logic(self):
+        return self.design.logic
+
+    @property
+    def gates(self) -> int | None:
+        return self.design.gates
+
+    @property
+    def bench_passed(self) -> bool | None:
+        return self.design.bench_passed
+
+    @property
+    def files(self) -> Mapping[str, Path]:
+        return self.design.files
+
+    @property
+    def table(self) -> Mapping[int, int]:
+        return self.design.table
+
+    @property
+    def policy(self) -> RegionPolicy:
+        return self.design.policy
+
+    def to_dict(self) -> dict:
+        """The CLI's per-projection record (table, h, KL, cost, final distance, gates)."""
+        ev = self.evaluation
+        proj = self.projection
+        return {"actuators": list(self.subset), "modes": list(proj.modes),
+                "table": {str(c): int(m) for c, m in sorted(self.table.items())},
+                "entropy_nats": ev.entropy_nats, "kl_nats": ev.kl_nats,
+                "mean_cost": ev.mean_cost, "mean_final_distance": ev.mean_final_distance,
+                "nodes": None if ev.entropy is None else ev.entropy.nodes,
+                "edges": None if ev.entropy is None else ev.entropy.edges,
+                "used_modes": sorted(set(self.table.values())),
+                "gates": self.gates,
+                "logic": self.logic.expression_strings("variables"),
+                "logic_by_sensor": self.logic.expression_strings("sensors"),
+                "literals": self.logic.n_literals, "terms": self.logic.n_terms,
+                "testbench_passed": self.bench_passed,
+                "projection": {"rounds": proj.rounds, "converged": proj.converged,
+                               "iterate": proj.iterate,
+                               "one_pass_table": {str(c): int(m) for c, m in
+                                                  sorted(proj.one_pass.items())},
+                               "table_costs": list(proj.table_costs)},
+                "files": {k: str(v) for k, v in self.files.items()}}
+
+
+@dataclass(frozen=True, eq=False)
+class SensingFirstResult:
+    """The continuous region policy, its evaluation, and every projection (SPEC §12)."""
+
+    synthesis: SensingFirstSynthesis
+    evaluation: Evaluation = field(repr=False)
+    projections: Mapping[str, SensingFirstProjection]
+    reference: str = "mpc-continuous"
+
+    @property
+    def n_regions(self) -> int:
+        return self.synthesis.n_regions
+
+    def to_dict(self) -> dict:
+        """The CLI's JSON document (SPEC §12; issue 5 item 4)."""
+        ev = self.evaluation
+        syn = self.synthesis
+        return {
+            "regions": self.n_regions,
+            "sensors": [s.name for s in syn.sensors],
+            "continuous": {
+                "locations": {str(c): [x, y] for c, (x, y) in sorted(syn.locations.items())},
+                "mean_cost": ev.mean_cost, "entropy_nats": ev.entropy_nats,
+                "kl_nats": ev.kl_nats, "mean_final_distance": ev.mean_final_distance,
+                "nodes": None if ev.entropy is None else ev.entropy.nodes,
+                "edges": None if ev.entropy is None else ev.entropy.edges,
+                "sweeps": syn.sweeps, "converged": syn.converged,
+                "history": list(syn.history), "n_per_region": syn.n_per_region,
+                "seed": syn.seed},
+            "projections": {name: p.to_dict() for name, p in self.projections.items()},
+            "reference": self.reference,
+        }
+
+
+def sensing_first(
+    scn: Scenario,
+    actuators: str | Sequence[str | Sequence[int]] | None = None,
+    *,
+    synthesis: SensingFirstSynthesis | None = None,
+    sensors: Sequence[Comparator] | None = None,
+    n_per_region: int | None = None,
+    seed: int | None = None,
+    projection_seed: int | None = None,
+    iterate: bool = False,
+    hardware_dir: str | Path | None = None,
+    reference: str = "mpc-continuous",
+    bench: bool = True,
+    progress: Callable[[str], None] | None = None,
+    **search: Any,
+) -> SensingFirstResult:
+    """Sensing first, end to end (SPEC §12, paper Sec. VII-VIII).
+
+    1. the continuous region policy (:func:`continuous_region_policy`, or ``synthesis``);
+    2. per actuator subset (``"1,2,3;1,4"`` or a sequence; default the paper's three,
+       generalised to the scenario's sources), the design pipeline of the sensors stage
+       (:func:`~cyberfree.stages.sensors.project_design`) with the continuous policy as
+       reference C, the same sensors and modes ``{0} ∪ subset``: Algorithm 2 (``iterate``
+       repeats it against the projected policy and the iterated table becomes the
+       design), evaluation against ``reference`` (the continuous-actuation MPC), minimised
+       logic, gate count, bench verdict, closed-loop re-check and, with ``hardware_dir``,
+       the hardware export into ``hardware_dir/actuators-<ids>``.
+
+    Raises :class:`ActuatorError` for a malformed or unknown actuator subset, before any
+    simulation.
+    """
+    subsets = parse_actuators(default_actuator_subsets(scn) if actuators is None else actuators,
+                              scn)
+    say = progress or (lambda _msg: None)
+    syn = synthesis or continuous_region_policy(scn, sensors, n_per_region=n_per_region,
+                                                seed=seed, progress=progress, **search)
+    cont = syn.policy
+    ev = evaluate(scn, cont, name="continuous", reference=reference)
+    say(f"continuous policy: J = {ev.mean_cost:.2f}, h = {ev.entropy_nats:.3f} nats, "
+        f"KL = {ev.kl_nats:.3f} nats, final distance {ev.mean_final_distance:.3f}")
+    out: dict[str, SensingFirstProjection] = {}
+    for subset in subsets:
+        name = subset_name(subset)
+        design = project_design(
+            scn, syn.sensors, cont, modes=(0, *subset), name=f"actuators {name}",
+            n_per_region=n_per_region, seed=projection_seed, iterate=iterate,
+            design_table="iterated" if iterate else "one_pass", eval_reference=reference,
+            figures=False, bench=bench, reference_label="sensing first (continuous)",
+            out=None if hardware_dir is None else Path(hardware_dir) / _dir_name(subset))
+        pev = design.evaluation
+        out[name] = SensingFirstProjection(subset=subset, design=design)
+        say(f"actuators {{{name}}}: J = {pev.mean_cost:.2f}, h = {pev.entropy_nats:.3f} nats, "
+            f"KL = {pev.kl_nats:.3f} nats, final distance {pev.mean_final_distance:.3f}, "
+            f"gates {design.gates}")
+    return SensingFirstResult(synthesis=syn, evaluation=ev, projections=MappingProxyType(out),
+                              reference=reference)
+
+
+def _dir_name(subset: Sequence[int]) -> str:
+    """Directory name of a subset's hardware export, e.g. ``actuators-1-4``."""
+    return "actuators-" + "-".join(str(a) for a in subset)
 
 
 def compute(scn: Scenario, actuators: str | Sequence | None = None, *,
@@ -40,10 +223,8 @@ def compute(scn: Scenario, actuators: str | Sequence | None = None, *,
     ``options`` go to :func:`~cyberfree.synthesis.sensing_first.sensing_first` (and from
     there to the location search).
     """
-    from ..figures import MODE_COLORS
-
     return sensing_first(scn, actuators, hardware_dir=hw_dir, iterate=iterate,
-                         colors=MODE_COLORS, progress=progress, **options)
+                         progress=progress, **options)
 
 
 def _label(subset: Sequence[int], n_sources: int) -> str:
@@ -158,7 +339,7 @@ def metrics_of(scn: Scenario, result: SensingFirstResult, *, root: Path | None =
         entry["files"] = {k: relative_path(v, root) for k, v in p.files.items()}
         entry["occupancy"] = occupancy(scn, p.evaluation.histogram, ref)
         if recheck:
-            entry["closed_loop_recheck"] = _recheck(scn, result, p)
+            entry["closed_loop_recheck"] = dict(p.design.recheck)
     doc["trend"] = _trend(result)
     doc["trend"]["kl_reading"] = _kl_reading(doc)
     return doc
@@ -175,13 +356,6 @@ def _kl_reading(doc: Mapping[str, Any]) -> str:
     return ("KL(P‖Q) in nats, split by where the continuous MPC's occupancy P lies: " + parts
             + ". The near-goal term measures how well a design hovers where the ideal does; "
             "the unvisited term, how much of the ideal's paths it never covers.")
-
-
-def _recheck(scn: Scenario, result: SensingFirstResult, proj) -> dict:
-    from .sensors import closed_loop_recheck
-
-    return closed_loop_recheck(scn, result.synthesis.sensors, proj.logic, proj.evaluation,
-                               result.synthesis.regions.codes)
 
 
 def comparison(sensing: Mapping[str, Any], actuation: Mapping[str, Any] | None) -> dict:

@@ -8,7 +8,7 @@ re-check, exports); :func:`run_stage` runs the three named designs for ``reprodu
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -203,6 +203,7 @@ class SensorDesign:
 
 
 def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None, *,
+                   modes: Sequence[int] | None = None,
                    out: str | Path | None = None, name: str | None = None,
                    n_per_region: int | None = None, seed: int | None = None,
                    iterate: bool = False, max_rounds: int = 10, design_table: str = "one_pass",
@@ -210,7 +211,8 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
                    reference_label: str | None = None) -> SensorDesign:
     """Project ``reference`` onto ``sensors_spec`` and turn the result into hardware.
 
-    SPEC §11 + §13. ``reference`` defaults to Algorithm 1's final policy (cached).
+    SPEC §11 + §13. ``reference`` defaults to Algorithm 1's final policy (cached);
+    ``modes`` are the candidate actuators (default σ0 and every source; σ0 always joins).
     Projection (``n_per_region``, ``seed``; ``iterate`` also runs the iterated projection
     and evaluates its table), evaluation against the ideal ``eval_reference`` (h, KL, cost,
     final distance), truth table over the codes occurring in D (others are don't-cares),
@@ -237,7 +239,7 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
     if name is None:
         key = sensors_spec.strip().lower() if isinstance(sensors_spec, str) else ""
         name = key if key in NAMED_DESIGNS else ",".join(s.name for s in sensors)
-    res = project(scn, reference, sensors, n_per_region=n_per_region, seed=seed,
+    res = project(scn, reference, sensors, modes, n_per_region=n_per_region, seed=seed,
                   iterate=iterate, max_rounds=max_rounds)
     ref = ideal_reference(scn, eval_reference) if eval_reference else None
     table = dict(res.table) if design_table == "iterated" else dict(res.history[0])
@@ -250,7 +252,7 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
     codes = np.asarray(rmap.codes, dtype=np.int64)
     logic = design_from_policy([s.name for s in sensors], codes,
                                {int(c): int(table[int(c)]) for c in codes},
-                               range(1, scn.n_sources + 1))
+                               [m for m in res.modes if m != 0])
     recheck = closed_loop_recheck(scn, sensors, logic, ev, codes)
     hw = check_hardware(logic, bench=bench)
     design = SensorDesign(name=name, scenario=scn, projection=res, table=table,

@@ -19,14 +19,12 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
-from ..metrics import Evaluation, evaluate
-from ..policies import ContinuousRegionPolicy, RegionPolicy
+from ..policies import ContinuousRegionPolicy
 from ..scenario import Scenario
 from ..sensors import (
     Comparator,
@@ -42,15 +40,12 @@ __all__ = [
     "DEFAULT_ACTUATORS",
     "default_actuator_subsets",
     "SensingFirstSynthesis",
-    "SensingFirstProjection",
-    "SensingFirstResult",
     "LocationSearch",
     "continuous_region_policy",
     "region_location_costs",
     "search_location",
     "parse_actuators",
     "subset_name",
-    "sensing_first",
 ]
 
 #: the paper's three actuator subsets (Fig. 13 right, Fig. 14)
@@ -385,171 +380,3 @@ def continuous_region_policy(
 # ----------------------------------------------------------------------------------------
 # Projection onto actuator subsets (Sec. VIII)
 # ----------------------------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class SensingFirstProjection:
-    """One projected design (SPEC §12): actuator subset, region table, evaluation, logic.
-
-    ``projection`` is Algorithm 2's :class:`~cyberfree.synthesis.projection.ProjectionResult`
-    (reference: the continuous region policy; modes ``{0} ∪ subset``); ``evaluation`` the
-    design scored against the continuous-actuation MPC; ``logic`` the minimised
-    :class:`~cyberfree.hardware.LogicDesign`; ``gates`` the yosys/abc gate count (None
-    without yosys); ``bench_passed`` the verdict of the generated Verilog test bench under
-    iverilog (None without it); ``files`` the hardware export (empty when not exported).
-    """
-
-    subset: tuple[int, ...]
-    projection: Any = field(repr=False)
-    evaluation: Evaluation = field(repr=False)
-    logic: Any = field(repr=False)
-    gates: int | None = None
-    bench_passed: bool | None = None
-    files: Mapping[str, Path] = field(default_factory=dict)
-
-    @property
-    def name(self) -> str:
-        return subset_name(self.subset)
-
-    @property
-    def table(self) -> Mapping[int, int]:
-        return self.projection.table
-
-    @property
-    def policy(self) -> RegionPolicy:
-        return self.projection.policy
-
-    def to_dict(self) -> dict:
-        """The CLI's per-projection record (table, h, KL, cost, final distance, gates)."""
-        ev = self.evaluation
-        return {"actuators": list(self.subset), "modes": list(self.projection.modes),
-                "table": {str(c): int(m) for c, m in sorted(self.table.items())},
-                "entropy_nats": ev.entropy_nats, "kl_nats": ev.kl_nats,
-                "mean_cost": ev.mean_cost, "mean_final_distance": ev.mean_final_distance,
-                "nodes": None if ev.entropy is None else ev.entropy.nodes,
-                "edges": None if ev.entropy is None else ev.entropy.edges,
-                "used_modes": sorted(set(self.table.values())),
-                "gates": self.gates,
-                "logic": self.logic.expression_strings("variables"),
-                "logic_by_sensor": self.logic.expression_strings("sensors"),
-                "literals": self.logic.n_literals, "terms": self.logic.n_terms,
-                "testbench_passed": self.bench_passed,
-                "projection": {"rounds": self.projection.rounds,
-                               "converged": self.projection.converged,
-                               "iterate": self.projection.iterate,
-                               "one_pass_table": {str(c): int(m) for c, m in
-                                                  sorted(self.projection.one_pass.items())},
-                               "table_costs": list(self.projection.table_costs)},
-                "files": {k: str(v) for k, v in self.files.items()}}
-
-
-@dataclass(frozen=True, eq=False)
-class SensingFirstResult:
-    """The continuous region policy, its evaluation, and every projection (SPEC §12)."""
-
-    synthesis: SensingFirstSynthesis
-    evaluation: Evaluation = field(repr=False)
-    projections: Mapping[str, SensingFirstProjection]
-    reference: str = "mpc-continuous"
-
-    @property
-    def n_regions(self) -> int:
-        return self.synthesis.n_regions
-
-    def to_dict(self) -> dict:
-        """The CLI's JSON document (SPEC §12; issue 5 item 4)."""
-        ev = self.evaluation
-        syn = self.synthesis
-        return {
-            "regions": self.n_regions,
-            "sensors": [s.name for s in syn.sensors],
-            "continuous": {
-                "locations": {str(c): [x, y] for c, (x, y) in sorted(syn.locations.items())},
-                "mean_cost": ev.mean_cost, "entropy_nats": ev.entropy_nats,
-                "kl_nats": ev.kl_nats, "mean_final_distance": ev.mean_final_distance,
-                "nodes": None if ev.entropy is None else ev.entropy.nodes,
-                "edges": None if ev.entropy is None else ev.entropy.edges,
-                "sweeps": syn.sweeps, "converged": syn.converged,
-                "history": list(syn.history), "n_per_region": syn.n_per_region,
-                "seed": syn.seed},
-            "projections": {name: p.to_dict() for name, p in self.projections.items()},
-            "reference": self.reference,
-        }
-
-
-def sensing_first(
-    scn: Scenario,
-    actuators: str | Sequence[str | Sequence[int]] | None = None,
-    *,
-    synthesis: SensingFirstSynthesis | None = None,
-    sensors: Sequence[Comparator] | None = None,
-    n_per_region: int | None = None,
-    seed: int | None = None,
-    projection_seed: int | None = None,
-    iterate: bool = False,
-    hardware_dir: str | Path | None = None,
-    colors: Mapping[int, str] | None = None,
-    reference: str = "mpc-continuous",
-    bench: bool = True,
-    progress: Callable[[str], None] | None = None,
-    **search: Any,
-) -> SensingFirstResult:
-    """Sensing first, end to end (SPEC §12, paper Sec. VII-VIII).
-
-    1. the continuous region policy (:func:`continuous_region_policy`, or ``synthesis``);
-    2. per actuator subset (``"1,2,3;1,4"`` or a sequence; default the paper's three),
-       Algorithm 2 (:func:`cyberfree.synthesis.projection.project`) with the continuous
-       policy as reference C, the same sensors, and modes ``{0} ∪ subset``; ``iterate``
-       repeats the pass against the projected policy (SPEC §11 option);
-    3. every design (the continuous policy and each projection) evaluated over the
-       scenario's M seeded rollouts with KL against ``reference`` (the continuous-actuation
-       MPC, SPEC §3); each projection minimised to logic and, with ``hardware_dir``,
-       exported (design.json, Verilog + bench, decision diagram, circuit) into
-       ``hardware_dir/actuators-<ids>`` (diagram colours ``colors``, mode → colour); the
-       gate count comes from yosys and, with ``bench``, the generated Verilog is checked
-       against its truth table under iverilog.
-
-    Raises :class:`ActuatorError` for a malformed or unknown actuator subset, before any
-    simulation.
-    """
-    from ..hardware import check_hardware, design_from_policy, export_design
-    from .projection import project
-
-    subsets = parse_actuators(default_actuator_subsets(scn) if actuators is None else actuators,
-                              scn)
-    say = progress or (lambda _msg: None)
-    syn = synthesis or continuous_region_policy(scn, sensors, n_per_region=n_per_region,
-                                                seed=seed, progress=progress, **search)
-    cont = syn.policy
-    ev = evaluate(scn, cont, name="continuous", reference=reference)
-    say(f"continuous policy: J = {ev.mean_cost:.2f}, h = {ev.entropy_nats:.3f} nats, "
-        f"KL = {ev.kl_nats:.3f} nats, final distance {ev.mean_final_distance:.3f}")
-    out: dict[str, SensingFirstProjection] = {}
-    for subset in subsets:
-        name = subset_name(subset)
-        proj = project(scn, cont, syn.sensors, (0, *subset), n_per_region=n_per_region,
-                       seed=projection_seed, iterate=iterate)
-        pev = evaluate(scn, proj.policy, name=f"actuators {name}", reference=reference)
-        logic = design_from_policy([s.name for s in syn.sensors], proj.codes,
-                                   dict(proj.table), proj.modes)
-        files: dict[str, Path] = {}
-        hw = check_hardware(logic, bench=bench)
-        if hardware_dir is not None:
-            metrics = {"actuators": list(subset), "mean_cost": pev.mean_cost,
-                       "entropy_nats": pev.entropy_nats, "kl_nats": pev.kl_nats,
-                       "mean_final_distance": pev.mean_final_distance,
-                       "reference": reference}
-            files = dict(export_design(logic, Path(hardware_dir) / _dir_name(subset), metrics,
-                                       colors=colors, check=hw))
-        gates = hw.gates
-        out[name] = SensingFirstProjection(
-            subset=subset, projection=proj, evaluation=pev, logic=logic, gates=gates,
-            bench_passed=hw.bench_passed, files=MappingProxyType(files))
-        say(f"actuators {{{name}}}: J = {pev.mean_cost:.2f}, h = {pev.entropy_nats:.3f} nats, "
-            f"KL = {pev.kl_nats:.3f} nats, final distance {pev.mean_final_distance:.3f}, "
-            f"gates {gates}")
-    return SensingFirstResult(synthesis=syn, evaluation=ev, projections=MappingProxyType(out),
-                              reference=reference)
-
-
-def _dir_name(subset: Sequence[int]) -> str:
-    """Directory name of a subset's hardware export, e.g. ``actuators-1-4``."""
-    return "actuators-" + "-".join(str(a) for a in subset)

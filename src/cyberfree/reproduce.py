@@ -195,13 +195,16 @@ def _move_seconds(node, timing: dict[str, float], path: str) -> None:
 
 def _controllers_stage(scn: Scenario, fig_dir: Path, progress: Callable[[str], None]
                        ) -> tuple[dict, dict[str, list[Path]]]:
-    """The ideal controllers (each its own reference) and the null policy against the MPC."""
+    """The ideal controllers (each its own reference), the SAC-style MPC and the null policy
+    (both against the discrete MPC)."""
     evs = []
     for name in ("mpc", "mpc-continuous"):
         progress(f"{name}: {scn.montecarlo.n_eval} rollouts")
         evs.append(ideal_evaluation(scn, name))
-    evs.append(evaluate(scn, controller_policy("zero"), name="zero",
-                        reference=ideal_reference(scn, "mpc")))
+    mpc_ref = ideal_reference(scn, "mpc")
+    progress("mpc-mig (SAC-style, by mode insertion gradient) and the null policy")
+    for name in ("mpc-mig", "zero"):
+        evs.append(evaluate(scn, controller_policy(name), name=name, reference=mpc_ref))
     figures = {}
     for ev in evs:
         figures[f"trajectories_{ev.name}"] = save_figure(

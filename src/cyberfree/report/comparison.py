@@ -121,6 +121,7 @@ def design_summary(metrics: dict) -> list[dict]:
     ctrl = metrics.get("controllers", {})
     labels = {"mpc": ("ideal: discrete MPC", "unlimited", "1..6"),
               "mpc-continuous": ("ideal: continuous MPC", "unlimited", "anywhere"),
+              "mpc-mig": ("SAC-style MPC (insertion gradient)", "unlimited", "1..6"),
               "zero": ("null policy σ0", "none", "none")}
     for key, (name, sens, acts) in labels.items():
         if key in ctrl:

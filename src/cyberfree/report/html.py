@@ -64,7 +64,9 @@ def report_blocks(rep: Reproduction, scn: Scenario) -> list[tuple]:
               f"tf = {scn.dynamics.tf}, {scn.montecarlo.n_eval} seeded rollouts per design. "
               "The discrete MPC holds each mode for T = "
               f"{scn.mpc.horizon} s; the continuous MPC places a source anywhere on a "
-              f"{scn.mpc.lattice_spacing}-spaced lattice."),
+              f"{scn.mpc.lattice_spacing}-spaced lattice. The SAC-style variant applies the "
+              "mode with the most negative insertion gradient against σ0 instead of "
+              "searching; it is greedier and scores worse (KL against the discrete MPC)."),
         _table([{"controller": k, **v} for k, v in m.get("controllers", {}).items()],
                ["controller", "n", "mean_cost", "mean_final_distance", "kl_nats",
                 "entropy_nats"]),

@@ -115,3 +115,21 @@ def test_goal_mode_fast_path_equals_general_path(scn):
     np.testing.assert_array_equal(fast.cost, general.cost)
     np.testing.assert_array_equal(fast.steps_taken, general.steps_taken)
     np.testing.assert_array_equal(fast.final, general.final)
+
+
+@pytest.mark.parametrize("override_sensors", ["same", "other"])
+def test_region_policy_block_path_equals_general_path(scn, override_sensors):
+    """Region lookups a block at a time (shared source distances) match lane-by-lane ones."""
+    sens = cf.parse_sensors("high", scn)
+    other = cf.parse_sensors("low", scn) if override_sensors == "other" else sens
+    rng = np.random.default_rng(4)
+    table = {c: int(rng.integers(0, 7)) for c in range(1 << len(sens))}
+    pol = cf.RegionPolicy(sens, table)
+    starts = cf.initial_conditions(scn, 130, seed=11)
+    codes = cf.region_codes(starts[:, :2], scn, other)
+    targets = rng.uniform(0, 4, (130, 2))
+    kw = dict(inside=(other, codes, targets))
+    fast = cf.rollout(scn, pol, starts, **kw)
+    general = cf.rollout(scn, pol, starts, record=True, **kw)
+    np.testing.assert_array_equal(fast.cost, general.cost)
+    np.testing.assert_array_equal(fast.final, general.final)

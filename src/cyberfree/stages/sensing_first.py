@@ -95,20 +95,12 @@ class SensingFirstProjection:
 
     def to_dict(self) -> dict:
         """The CLI's per-projection record (table, h, KL, cost, final distance, gates)."""
-        ev = self.evaluation
         proj = self.projection
         return {"actuators": list(self.subset), "modes": list(proj.modes),
                 "table": {str(c): int(m) for c, m in sorted(self.table.items())},
-                "entropy_nats": ev.entropy_nats, "kl_nats": ev.kl_nats,
-                "mean_cost": ev.mean_cost, "mean_final_distance": ev.mean_final_distance,
-                "nodes": None if ev.entropy is None else ev.entropy.nodes,
-                "edges": None if ev.entropy is None else ev.entropy.edges,
+                **self.design.scores(),
                 "used_modes": sorted(set(self.table.values())),
-                "gates": self.gates,
-                "logic": self.logic.expression_strings("variables"),
-                "logic_by_sensor": self.logic.expression_strings("sensors"),
-                "literals": self.logic.n_literals, "terms": self.logic.n_terms,
-                "testbench_passed": self.bench_passed,
+                **self.design.hardware_record(),
                 "projection": {"rounds": proj.rounds, "converged": proj.converged,
                                "iterate": proj.iterate,
                                "one_pass_table": {str(c): int(m) for c, m in

@@ -167,22 +167,32 @@ class SensorDesign:
                 "mean_cost": ev.mean_cost, "mean_final_distance": ev.mean_final_distance,
                 "gates": self.gates}
 
+    def scores(self) -> dict:
+        """The design's evaluation: h (nats, bits, nodes, edges), KL, cost, final distance."""
+        ev = self.evaluation
+        ent = ev.entropy
+        return {"entropy_nats": ev.entropy_nats, "kl_nats": ev.kl_nats,
+                "mean_cost": ev.mean_cost, "mean_final_distance": ev.mean_final_distance,
+                "entropy_bits": None if ent is None else ent.bits,
+                "nodes": None if ent is None else ent.nodes,
+                "edges": None if ent is None else ent.edges}
+
+    def hardware_record(self) -> dict:
+        """What the design became: gates, minimised logic, its size, the bench verdict."""
+        return {"gates": self.gates, "logic": self.logic.expression_strings("variables"),
+                "logic_by_sensor": self.logic.expression_strings("sensors"),
+                "literals": self.logic.n_literals, "terms": self.logic.n_terms,
+                "testbench_passed": self.bench_passed}
+
     def metrics(self, root: Path | None = None) -> dict:
         """Everything measured about the design, JSON-ready (``metrics.json["projections"]``)."""
-        ev = self.evaluation
         p = self.projection
-        out = self.summary() | {
+        out = self.summary() | self.scores() | self.hardware_record() | {
             "name": self.name,
             "reference": self.reference,
             "design_table": self.design_table,
-            "entropy_bits": None if ev.entropy is None else ev.entropy.bits,
-            "nodes": None if ev.entropy is None else ev.entropy.nodes,
-            "edges": None if ev.entropy is None else ev.entropy.edges,
-            "literals": self.logic.n_literals, "terms": self.logic.n_terms,
-            "logic_by_sensor": self.logic.expression_strings("sensors"),
             "time_to_goal_cost": self.time_to_goal_cost,
             "closed_loop_recheck": dict(self.recheck),
-            "testbench_passed": self.bench_passed,
             "seconds": self.seconds,
             "projection": p.to_dict(),
         }

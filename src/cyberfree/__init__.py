@@ -29,7 +29,6 @@ from .policies import (
     Plan,
     Policy,
     RasterPolicy,
-    RegionOverride,
     RegionPolicy,
     load_policy,
 )
@@ -76,7 +75,7 @@ __all__ = [
     "project_design", "run_bench", "run_reproduction", "sensing_first",
     "MPC", "Comparator", "ContinuousMPC", "ContinuousRegionPolicy", "Evaluation", "FixedMode",
     "GraphEntropy", "Plan", "Policy", "RasterPolicy", "Reference", "RegionMap",
-    "RegionOverride", "RegionPolicy", "RolloutResult", "Scenario", "ScenarioError",
+    "RegionPolicy", "RolloutResult", "Scenario", "ScenarioError",
     "SensorError", "comparator_library", "controller_policy", "count_regions",
     "distinct_comparators", "equivalence_classes", "evaluate", "evaluate_controller",
     "graph_entropy", "ideal_reference", "initial_conditions", "kl_divergence", "load_policy",

@@ -84,6 +84,6 @@ def mode_insertion_gradient(
     acts = np.concatenate([plan.acts, mode_actuators(scn)])
     args = kernel_args(scn, plan, terminal_adjoint=terminal)
     return K.mig_batch(states, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens,
-                       plan.table, args["src"], plan.osens, plan.otable, acts,
+                       plan.table, args["src"], plan.osens, acts,
                        (mode_ids + len(plan.acts)).astype(np.int32), args["goal"], args["Q"],
                        args["P1"], -1)

@@ -52,25 +52,21 @@ def _code(x, y, sens, src, eps2):
 
 
 @njit(cache=True, inline="always")
-def _override(x, y, ipar, src, osens, otable, ocode, oact, eps2):
+def _override(x, y, ipar, src, osens, ocode, oact, eps2):
     """Actuator forced by a region override at (x, y), or -1 (SPEC §11's inner policy).
 
-    ``ipar[I_OVERRIDE]``: 0 none; 1 the table ``otable[code]`` (-1 = no override);
-    2 per trajectory: actuator ``oact`` while the code equals ``ocode``.
+    With ``ipar[I_OVERRIDE] != 0`` each trajectory carries its own (code, actuator): the
+    actuator applies while the region code under ``osens`` equals the code.
     """
-    mode = ipar[I_OVERRIDE]
-    if mode == 0:
+    if ipar[I_OVERRIDE] == 0:
         return -1
-    code = _code(x, y, osens, src, eps2)
-    if mode == 1:
-        return otable[code]
-    return oact if code == ocode else -1
+    return oact if _code(x, y, osens, src, eps2) == ocode else -1
 
 
 @njit(cache=True, inline="always")
-def _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, ocode, oact, eps2):
+def _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, ocode, oact, eps2):
     """Actuator index of a lookup policy (raster or region), after any region override."""
-    a = _override(x, y, ipar, src, osens, otable, ocode, oact, eps2)
+    a = _override(x, y, ipar, src, osens, ocode, oact, eps2)
     if a >= 0:
         return a
     if ipar[I_BASE] == BASE_REGION:
@@ -115,7 +111,7 @@ def _bin(hist, c, x, y, hbox):
 
 
 @njit(cache=True)
-def _mig(s0, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, modes,
+def _mig(s0, ipar, fpar, raster, rbox, sens, table, src, osens, acts, modes,
          goal, Q, P1, nominal_fixed, out):
     """Mode insertion gradient d_i(s0) for every actuator in ``modes`` (SPEC §4, Eq. 7-8).
 
@@ -139,7 +135,7 @@ def _mig(s0, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, mo
         if nominal_fixed >= 0:
             a = nominal_fixed
         else:
-            a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, -1, -1,
+            a = _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, -1, -1,
                         eps2)
         aa[k] = a
         ax, ay = _accel(x, y, acts, a, eps2)
@@ -191,13 +187,13 @@ def _mig(s0, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, mo
 
 
 @njit(cache=True, parallel=True)
-def mig_batch(states, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, modes,
+def mig_batch(states, ipar, fpar, raster, rbox, sens, table, src, osens, acts, modes,
               goal, Q, P1, nominal_fixed):
     """Mode insertion gradients for many states at once, shape (n, len(modes))."""
     n = states.shape[0]
     out = np.empty((n, modes.shape[0]))
     for i in prange(n):
-        _mig(states[i], ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, modes,
+        _mig(states[i], ipar, fpar, raster, rbox, sens, table, src, osens, acts, modes,
              goal, Q, P1, nominal_fixed, out[i])
     return out
 
@@ -253,15 +249,15 @@ def _mpc_choose(x, y, vx, vy, H, fpar, cand_xyw, cands, goal, Q, P1, scratch_c):
 
 
 @njit(cache=True)
-def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, otable, ocode,
+def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, ocode,
             oact, acts, cands, cand_xyw, goal, Q, P1, scratch_s, scratch_d, scratch_c):
     """Actuator the policy applies at a state: lookup, or MPC over ``cands``."""
     eps2 = fpar[F_EPS] ** 2
     base = ipar[I_BASE]
     if base <= BASE_REGION:
-        return _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, otable, ocode, oact,
+        return _lookup(x, y, ipar, raster, rbox, sens, table, src, osens, ocode, oact,
                        eps2)
-    a = _override(x, y, ipar, src, osens, otable, ocode, oact, eps2)
+    a = _override(x, y, ipar, src, osens, ocode, oact, eps2)
     if a >= 0:
         return a
     if base == BASE_MPC:
@@ -272,7 +268,7 @@ def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, ota
     scratch_s[1] = y
     scratch_s[2] = vx
     scratch_s[3] = vy
-    _mig(scratch_s, ipar, fpar, raster, rbox, sens, table, src, osens, otable, acts, cands,
+    _mig(scratch_s, ipar, fpar, raster, rbox, sens, table, src, osens, acts, cands,
          goal, Q, P1, ipar[I_NOMINAL], scratch_d)
     besta = ipar[I_NOMINAL]
     best = 0.0
@@ -297,7 +293,7 @@ def _codes_from(d2, sens, n, out):
 
 
 @njit(cache=True, inline="always")
-def _block_actuators(xs, ys, n, ipar, raster, rbox, sens, table, src, osens, otable, ocodes,
+def _block_actuators(xs, ys, n, ipar, raster, rbox, sens, table, src, osens, ocodes,
                      oacts, eps2, d2, cb, co, acc, same):
     """Actuator of each of n lanes under a lookup policy, computed a block at a time.
 
@@ -331,17 +327,13 @@ def _block_actuators(xs, ys, n, ipar, raster, rbox, sens, table, src, osens, ota
         else:
             _codes_from(d2, osens, n, co)
         for lane in range(n):
-            if override == 1:
-                a = otable[co[lane]]
-            else:
-                a = oacts[lane] if co[lane] == ocodes[lane] else -1
-            if a >= 0:
-                acc[lane] = a
+            if co[lane] == ocodes[lane]:
+                acc[lane] = oacts[lane]
 
 
 @njit(cache=True, inline="always")
 def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, sens, table,
-                        src, osens, otable, ocodes, oacts, acts, goal, Q, dsrc, cb, co, acc,
+                        src, osens, ocodes, oacts, acts, goal, Q, dsrc, cb, co, acc,
                         same):
     """Advance one full block of lanes for ``steps`` steps under a lookup policy."""
     dt = fpar[F_DT]
@@ -352,7 +344,7 @@ def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, s
     ty = np.empty(BLOCK)
     tw = np.empty(BLOCK)
     for _ in range(steps):
-        _block_actuators(xs, ys, BLOCK, ipar, raster, rbox, sens, table, src, osens, otable,
+        _block_actuators(xs, ys, BLOCK, ipar, raster, rbox, sens, table, src, osens,
                          ocodes, oacts, eps2, dsrc, cb, co, acc, same)
         for lane in range(BLOCK):  # gather first, so the step below is pure arithmetic
             tx[lane] = acts[acc[lane], 0]
@@ -387,7 +379,7 @@ def _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2):
 
 @njit(cache=True, inline="always")
 def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, raster, rbox,
-                       sens, table, src, osens, otable, ocodes, oacts, acts, goal, dsrc, cb, co,
+                       sens, table, src, osens, ocodes, oacts, acts, goal, dsrc, cb, co,
                        acc, same):
     """Goal mode (SPEC §11) under a lookup policy: advance lanes until within δ of the goal."""
     dt = fpar[F_DT]
@@ -399,7 +391,7 @@ def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, ra
         nlive -= _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2)
         if nlive == 0:
             return
-        _block_actuators(xs, ys, m, ipar, raster, rbox, sens, table, src, osens, otable,
+        _block_actuators(xs, ys, m, ipar, raster, rbox, sens, table, src, osens,
                          ocodes, oacts, eps2, dsrc, cb, co, acc, same)
         for lane in range(m):
             if live[lane]:
@@ -411,7 +403,7 @@ def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, ra
 
 
 @njit(cache=True, parallel=True)
-def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, oinside, acts,
+def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, oinside, acts,
             cands, hold, goal, Q, P1, hbox, hist, traj, traj_act):
     """Advance every trajectory from ``starts`` (n, 4); SPEC §2 dynamics and cost.
 
@@ -420,7 +412,7 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
     position; cost is the time taken, or ``steps·dt + penalty·distance`` if never reached
     (SPEC §11). ``hold[i] >= 0`` forces actuator ``hold[i]`` for the first ``ipar[I_NHOLD]``
     steps. ``oinside`` (n, 2) holds the per-trajectory override (code, actuator) when
-    ``ipar[I_OVERRIDE] == 2``, else (0, 2). Optional records (pass arrays of size 0 to
+    ``ipar[I_OVERRIDE] != 0``, else (0, 2). Optional records (pass arrays of size 0 to
     skip): occupancy counts per chunk ``hist`` (N_CHUNKS, gx, gy) over ``hbox`` =
     (x0, y0, gx/(x1-x0), gy/(y1-y0)), and full trajectories ``traj`` (n, steps+1, 4)
     with applied actuators ``traj_act`` (n, steps).
@@ -440,7 +432,7 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
     cost = np.zeros(n)
     final = np.empty((n, 4))
     taken = np.zeros(n, np.int64)
-    per_traj = ipar[I_OVERRIDE] == 2
+    per_traj = ipar[I_OVERRIDE] != 0
     # an override on the policy's own sensors reuses the policy's region codes
     same = (ipar[I_BASE] == BASE_REGION and sens.shape[0] == osens.shape[0]
             and np.all(sens == osens))
@@ -504,11 +496,11 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
                     ocodes[lane] = ocodes[0]
                     oacts[lane] = oacts[0]
                 _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox,
-                                    sens, table, src, osens, otable, ocodes, oacts, acts, goal,
+                                    sens, table, src, osens, ocodes, oacts, acts, goal,
                                     Q, dsrc, cb, co, acc, same)
             if fast_goal:
                 _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar,
-                                   raster, rbox, sens, table, src, osens, otable, ocodes,
+                                   raster, rbox, sens, table, src, osens, ocodes,
                                    oacts, acts, goal, dsrc, cb, co, acc, same)
             nlive = m
             for k in range(0 if (fast or fast_goal) else steps):
@@ -525,7 +517,7 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, otable, o
                     else:
                         acc[lane] = _choose(xs[lane], ys[lane], vxs[lane], vys[lane], ipar,
                                             fpar, raster, rbox, sens, table, src, osens,
-                                            otable, ocodes[lane], oacts[lane], acts, cands,
+                                            ocodes[lane], oacts[lane], acts, cands,
                                             cand_xyw, goal, Q, P1, scratch_s, scratch_d,
                                             scratch_c)
                 for lane in range(m):

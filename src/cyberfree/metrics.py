@@ -16,7 +16,6 @@ from .policies import (
     FixedMode,
     Policy,
     RasterPolicy,
-    RegionOverride,
     RegionPolicy,
 )
 from .scenario import Scenario
@@ -112,8 +111,6 @@ def fsm_nodes(policy: Policy, scn: Scenario, positions: np.ndarray) -> tuple[np.
     if isinstance(policy, RegionPolicy | ContinuousRegionPolicy):
         codes = policy.codes(scn, positions)
         return codes, _region_count(scn, policy)
-    if isinstance(policy, RegionOverride):
-        raise TypeError("a region override is an inner policy of Algorithm 2, not a design")
     raise TypeError(f"{type(policy).__name__} has no finite state machine")
 
 

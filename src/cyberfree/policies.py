@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +26,6 @@ __all__ = [
     "RasterPolicy",
     "RegionPolicy",
     "ContinuousRegionPolicy",
-    "RegionOverride",
     "mode_actuators",
     "load_policy",
 ]
@@ -53,8 +52,7 @@ class Plan:
     sens: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     table: np.ndarray = field(default_factory=lambda: np.zeros(1, _I32))
     osens: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
-    otable: np.ndarray = field(default_factory=lambda: np.full(1, -1, _I32))
-    override: bool = False
+    override: bool = False  # per-trajectory region targets follow (set by rollout's inside)
     cands: np.ndarray = field(default_factory=lambda: np.zeros(1, _I32))
     nominal: int = 0
 
@@ -217,30 +215,6 @@ class ContinuousRegionPolicy(_SensedPolicy):
             acts[k + 1] = (*self.locations[code], 1.0)
         table = _code_table(len(self.sensors), {c: k + 1 for k, c in enumerate(codes)}, 0)
         return Plan(base=K.BASE_REGION, acts=acts, sens=self.pairs, table=table)
-
-
-@dataclass(frozen=True, eq=False)
-class RegionOverride(Policy):
-    """Apply ``modes[code]`` inside the listed regions of ``sensors``, ``base`` elsewhere.
-
-    This is the inner policy of Algorithm 2 (SPEC §11): mode s inside region r, the
-    reference policy outside.
-    """
-
-    base: Policy
-    sensors: tuple[Comparator, ...]
-    modes: Mapping[int, int]
-
-    def plan(self, scn: Scenario) -> Plan:
-        inner = self.base.plan(scn)
-        if inner.override:
-            raise ValueError("RegionOverride cannot wrap another override")
-        offset = len(inner.acts)
-        acts = np.concatenate([inner.acts, mode_actuators(scn)])
-        otable = _code_table(len(self.sensors),
-                             {c: m + offset for c, m in self.modes.items()}, -1)
-        return replace(inner, acts=acts, osens=sensor_pairs(self.sensors), otable=otable,
-                       override=True)
 
 
 def load_policy(path: str | Path) -> RasterPolicy:

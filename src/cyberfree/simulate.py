@@ -56,14 +56,13 @@ class RolloutResult:
 
 def kernel_args(scn: Scenario, plan: Plan, *, steps: int | None = None,
                 goal_delta: float | None = None, penalty: float = 100.0, n_hold: int = 0,
-                terminal_adjoint: bool = False, per_trajectory: bool = False
-                ) -> dict[str, np.ndarray]:
+                terminal_adjoint: bool = False) -> dict[str, np.ndarray]:
     """The scenario-level kernel parameters (``ipar``, ``fpar``, goal, weights, sources)."""
     ipar = np.zeros(K.N_IPAR, np.int64)
     ipar[K.I_STEPS] = scn.steps if steps is None else steps
     ipar[K.I_H] = scn.horizon_steps
     ipar[K.I_BASE] = plan.base
-    ipar[K.I_OVERRIDE] = 0 if not plan.override else (2 if per_trajectory else 1)
+    ipar[K.I_OVERRIDE] = int(plan.override)
     ipar[K.I_NHOLD] = n_hold
     ipar[K.I_GOALMODE] = int(goal_delta is not None)
     ipar[K.I_NOMINAL] = plan.nominal
@@ -82,8 +81,6 @@ def _with_inside(scn: Scenario, plan: Plan, n: int, sensors: Sequence[Comparator
                  codes: np.ndarray, targets: np.ndarray) -> tuple[Plan, np.ndarray]:
     """The plan with the per-trajectory targets appended as actuators, and the kernel's
     (code, actuator) rows."""
-    if plan.override:
-        raise ValueError("a policy with a region override cannot take 'inside' as well")
     codes = np.asarray(codes, dtype=np.int64)
     targets = np.asarray(targets)
     if codes.shape != (n,) or len(targets) != n:
@@ -141,7 +138,7 @@ def rollout(
     if inside is not None:
         plan, oinside = _with_inside(scn, plan, n, *inside)
     args = kernel_args(scn, plan, steps=steps, goal_delta=goal_delta, penalty=penalty,
-                       n_hold=n_hold, per_trajectory=inside is not None)
+                       n_hold=n_hold)
     nsteps = int(args["ipar"][K.I_STEPS])
     if hold is None:
         hold_arr = np.full(n, -1, np.int32)
@@ -165,7 +162,7 @@ def rollout(
         traj_act = np.empty((0, 1), np.int32)
     cost, final, taken = K.rollout(
         starts, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table,
-        args["src"], plan.osens, plan.otable, oinside, np.ascontiguousarray(plan.acts),
+        args["src"], plan.osens, oinside, np.ascontiguousarray(plan.acts),
         plan.cands,
         hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act)
     return RolloutResult(

@@ -40,7 +40,7 @@ def simulate_one(scn: Scenario, start: np.ndarray, *, mode: int | None = None,
 
 def evaluate_controller(scn: Scenario, controller: str, *, n: int | None = None,
                         seed: int | None = None, out: Path | None = None) -> dict:
-    """Evaluate an ideal or null controller (SPEC §8); KL against its ideal reference.
+    """Evaluate an ideal or null controller (docs/method.md §5.3); KL against its ideal reference.
 
     The zero policy and the discrete MPC are compared with the discrete MPC, the
     continuous MPC with itself (so the ideal's KL to itself is 0).

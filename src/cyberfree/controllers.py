@@ -1,4 +1,4 @@
-"""Ideal controllers (SPEC §3) and the mode insertion gradient (SPEC §4, Eq. 7-8)."""
+"""Ideal controllers (docs/method.md §2) and the mode insertion gradient (paper Eq. 8-9, §3)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ __all__ = ["MPC", "ContinuousMPC", "mode_insertion_gradient", "lattice_actuators
 
 @dataclass(frozen=True)
 class MPC(Policy):
-    """Discrete-mode MPC with unlimited sensing (SPEC §3).
+    """Discrete-mode MPC with unlimited sensing (paper Sec. IV-V; docs/method.md §2).
 
     At every step each mode is held for the prediction horizon T and scored by
     ``Σ dt·ℓ + m``; the best is applied for one step. ``rule="mig"`` is the SAC-style
@@ -33,7 +33,7 @@ class MPC(Policy):
 
 
 def lattice_actuators(scn: Scenario, spacing: float | None = None) -> np.ndarray:
-    """σ0, the library sources, then a lattice of source locations over D (SPEC §3)."""
+    """σ0, the library sources, then a lattice of source locations over D (docs/method.md §2)."""
     h = scn.mpc.lattice_spacing if spacing is None else spacing
     (x0, x1), (y0, y1) = scn.bounds
     xs = np.arange(x0, x1 + 1e-9, h)
@@ -45,7 +45,7 @@ def lattice_actuators(scn: Scenario, spacing: float | None = None) -> np.ndarray
 
 @dataclass(frozen=True)
 class ContinuousMPC(Policy):
-    """MPC with unlimited actuation (SPEC §3, Sec. VII): a source placed anywhere.
+    """MPC with unlimited actuation (paper Sec. VII; docs/method.md §2): a source anywhere.
 
     Candidates are a lattice of locations (``spacing``, default the scenario's) plus the
     library sources and σ0.
@@ -70,7 +70,8 @@ def mode_insertion_gradient(
 
     The nominal (default σ0) is simulated over the horizon T from each state; the exact
     discrete adjoint of the integrator gives ``ρ(0)``, and ``d_i = ρ(0)ᵀ(f_i − f_σ)``
-    (SPEC §4). ``d_i < 0`` means inserting mode i lowers the cost. ``terminal=True`` uses
+    (paper Eq. 8-9; docs/method.md §3). ``d_i < 0`` means inserting mode i lowers the cost.
+    ``terminal=True`` uses
     ``ρ(T) = ∂m/∂x`` instead of the paper's ``ρ(T) = 0``. Returns shape (n, len(modes)).
     """
     from .simulate import kernel_args

@@ -5,9 +5,10 @@ an integer tag (see :mod:`cyberfree.simulate`), so one compiled loop serves ever
 kind. Trajectories advance in lockstep blocks of ``BLOCK`` lanes; ``prange`` runs over a
 fixed number of chunks of blocks, so every result is independent of the thread count.
 
-Conventions (SPEC §2): state ``(x, y, vx, vy)``; an *actuator* is a row ``(x, y, w)`` of
-``acts``: attraction ``w · (sign(x_s − x), sign(y_s − y)) / max(r, ε)²`` towards ``(x, y)``;
-``w = 0`` is σ0 (no actuation). Semi-implicit Euler: ``v ← clip(v + dt·a)``, ``p ← p + dt·v``.
+Conventions (paper Sec. III; docs/method.md §1): state ``(x, y, vx, vy)``; an *actuator* is
+a row ``(x, y, w)`` of ``acts``: attraction ``w · (sign(x_s − x), sign(y_s − y)) / max(r, ε)²``
+towards ``(x, y)``; ``w = 0`` is σ0 (no actuation). Semi-implicit Euler:
+``v ← clip(v + dt·a)``, ``p ← p + dt·v``.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def _sign(v):
 
 @njit(cache=True, inline="always")
 def _code(x, y, sens, src, eps2):
-    """Sensor code at (x, y): bit k is 1 when source i of comparator k is nearer (SPEC §10)."""
+    """Sensor code at (x, y): bit k is 1 when comparator k's i is nearer (docs/method.md §7.1)."""
     code = 0
     for k in range(sens.shape[0]):
         i = sens[k, 0]
@@ -53,7 +54,7 @@ def _code(x, y, sens, src, eps2):
 
 @njit(cache=True, inline="always")
 def _override(x, y, ipar, src, osens, ocode, oact, eps2):
-    """Actuator forced by a region override at (x, y), or -1 (SPEC §11's inner policy).
+    """Actuator forced by a region override at (x, y), or -1 (Algorithm 2's inner policy).
 
     With ``ipar[I_OVERRIDE] != 0`` each trajectory carries its own (code, actuator): the
     actuator applies while the region code under ``osens`` equals the code.
@@ -113,7 +114,7 @@ def _bin(hist, c, x, y, hbox):
 @njit(cache=True)
 def _mig(s0, ipar, fpar, raster, rbox, sens, table, src, osens, acts, modes,
          goal, Q, P1, nominal_fixed, out):
-    """Mode insertion gradient d_i(s0) for every actuator in ``modes`` (SPEC §4, Eq. 7-8).
+    """Mode insertion gradient d_i(s0) for every actuator in ``modes`` (paper Eq. 8-9).
 
     The nominal is the lookup policy (or the fixed actuator ``nominal_fixed`` when >= 0),
     simulated for H steps; the adjoint is the exact discrete adjoint of the integrator, so
@@ -200,7 +201,7 @@ def mig_batch(states, ipar, fpar, raster, rbox, sens, table, src, osens, acts, m
 
 @njit(cache=True)
 def _mpc_choose(x, y, vx, vy, H, fpar, cand_xyw, cands, goal, Q, P1, scratch_c):
-    """Exhaustive MPC (SPEC §3): the candidate whose hold for H steps costs least.
+    """Exhaustive MPC (docs/method.md §2): the candidate whose hold for H steps costs least.
 
     All candidates advance together (structure of arrays, candidate loop innermost) so the
     compiler vectorises across them; ties go to the first candidate.
@@ -281,7 +282,7 @@ def _choose(x, y, vx, vy, ipar, fpar, raster, rbox, sens, table, src, osens, oco
 
 @njit(cache=True, inline="always")
 def _codes_from(d2, sens, n, out):
-    """Region codes of n lanes from their squared source distances ``d2`` (SPEC §10)."""
+    """Region codes of n lanes from their squared source distances ``d2`` (docs/method.md §7.1)."""
     for lane in range(n):
         out[lane] = 0
     for q in range(sens.shape[0]):
@@ -381,7 +382,7 @@ def _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2):
 def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, raster, rbox,
                        sens, table, src, osens, ocodes, oacts, acts, goal, dsrc, cb, co,
                        acc, same):
-    """Goal mode (SPEC §11) under a lookup policy: advance lanes until within δ of the goal."""
+    """Goal mode (paper Alg. 2) under a lookup policy: advance lanes until within δ of the goal."""
     dt = fpar[F_DT]
     vmax = fpar[F_VMAX]
     eps2 = fpar[F_EPS] ** 2
@@ -405,12 +406,12 @@ def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, ra
 @njit(cache=True, parallel=True)
 def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, oinside, acts,
             cands, hold, goal, Q, P1, hbox, hist, traj, traj_act):
-    """Advance every trajectory from ``starts`` (n, 4); SPEC §2 dynamics and cost.
+    """Advance every trajectory from ``starts`` (n, 4); dynamics and cost of docs/method.md §1.
 
     Fixed-horizon mode (``ipar[I_GOALMODE] == 0``): ``ipar[I_STEPS]`` steps, cost
     ``Σ dt·ℓ(s_{k+1}) + m(s_N)``. Goal mode: stop on reaching within δ of the goal
     position; cost is the time taken, or ``steps·dt + penalty·distance`` if never reached
-    (SPEC §11). ``hold[i] >= 0`` forces actuator ``hold[i]`` for the first ``ipar[I_NHOLD]``
+    (paper Alg. 2). ``hold[i] >= 0`` forces actuator ``hold[i]`` for the first ``ipar[I_NHOLD]``
     steps. ``oinside`` (n, 2) holds the per-trajectory override (code, actuator) when
     ``ipar[I_OVERRIDE] != 0``, else (0, 2). Optional records (pass arrays of size 0 to
     skip): occupancy counts per chunk ``hist`` (N_CHUNKS, gx, gy) over ``hbox`` =

@@ -1,5 +1,5 @@
-"""Design metrics: graph entropy of a policy's FSM (SPEC §6, Eq. 5) and K-L divergence
-between trajectory distributions (SPEC §7, Eq. 6), and the evaluation of a design (SPEC §8).
+"""Design metrics: graph entropy of a policy's FSM (paper Eq. 5) and K-L divergence between
+trajectory distributions (paper Eq. 6), and the evaluation of a design (docs/method.md §5).
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ __all__ = [
 
 @dataclass(frozen=True)
 class GraphEntropy:
-    """Graph entropy of an FSM (SPEC §6): nats and bits, node and non-self edge counts."""
+    """Graph entropy of an FSM (paper Eq. 5; docs/method.md §5.1): nats and bits, node and
+    non-self edge counts."""
 
     nats: float
     nodes: int
@@ -85,7 +86,7 @@ def transition_entropy(labels: np.ndarray, n_nodes: int | None = None) -> GraphE
 
 
 def raster_components(modes: np.ndarray) -> tuple[np.ndarray, int]:
-    """Label the maximal 4-connected areas of equal mode of a raster (SPEC §6)."""
+    """Label the maximal 4-connected areas of equal mode of a raster (docs/method.md §5.1)."""
     labels = np.zeros(modes.shape, np.int64)
     total = 0
     for m in np.unique(modes):
@@ -125,7 +126,7 @@ def graph_entropy(policy: Policy, scn: Scenario, positions: np.ndarray) -> Graph
 
 
 def kl_divergence(p_counts: np.ndarray, q_counts: np.ndarray, alpha: float = 1e-6) -> float:
-    """``KL(P‖Q) = Σ P log(P/Q)`` in nats of two histograms, pseudo-count α (SPEC §7)."""
+    """``KL(P‖Q) = Σ P log(P/Q)`` in nats of two histograms, pseudo-count α (paper Eq. 6)."""
     p = np.asarray(p_counts, dtype=float).ravel() + alpha
     q = np.asarray(q_counts, dtype=float).ravel() + alpha
     if p.shape != q.shape:
@@ -139,7 +140,7 @@ def kl_divergence(p_counts: np.ndarray, q_counts: np.ndarray, alpha: float = 1e-
 
 @dataclass(frozen=True, eq=False)
 class Reference:
-    """The ideal controller's occupancy histogram P over the evaluation starts (SPEC §7)."""
+    """The ideal controller's occupancy histogram P over the same starts (docs/method.md §5.2)."""
 
     controller: str
     n: int
@@ -223,7 +224,7 @@ def ideal_evaluation(scn: Scenario, controller: str = "mpc", *, n: int | None = 
 
 @dataclass(frozen=True, eq=False)
 class Evaluation:
-    """A design scored over M seeded rollouts (SPEC §8)."""
+    """A design scored over M seeded rollouts (docs/method.md §5.3)."""
 
     name: str
     n: int
@@ -254,7 +255,7 @@ class Evaluation:
 def evaluate(scn: Scenario, policy: Policy, *, name: str = "design",
              reference: Reference | str | None = "mpc", n: int | None = None,
              seed: int | None = None) -> Evaluation:
-    """Score a design: M seeded rollouts → mean cost, final distance, h and KL (SPEC §8).
+    """Score a design: M seeded rollouts → mean cost, final distance, h, KL (docs/method.md §5.3).
 
     ``reference`` is the ideal controller's :class:`Reference`, or the name of one
     (``"mpc"``, ``"mpc-continuous"``) to look up or compute once; None skips KL.

@@ -1,4 +1,4 @@
-"""Policies: what a cell does where (SPEC §5), and how they reach the kernels.
+"""Policies: what a cell does where (docs/method.md §4), and how they reach the kernels.
 
 Every policy lowers itself to a :class:`Plan`: a handful of plain arrays plus an integer tag
 that the one compiled rollout loop of :mod:`cyberfree.kernels` understands. Actuator
@@ -34,7 +34,7 @@ _I32 = np.int32
 
 
 def mode_actuators(scn: Scenario) -> np.ndarray:
-    """Actuator rows of the discrete modes: row 0 is σ0, row n is source n (SPEC §2)."""
+    """Actuator rows of the discrete modes: row 0 is σ0, row n is source n (docs/method.md §1)."""
     acts = np.zeros((scn.n_sources + 1, 3))
     acts[1:, :2] = scn.source_xy
     acts[1:, 2] = 1.0
@@ -75,7 +75,7 @@ def _raster_box(bounds: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 
 
 def raster_index(positions: np.ndarray, bounds: np.ndarray, shape: tuple[int, int]):
-    """Cell (i, j) of each position on a raster over ``bounds``, clamped (SPEC §2)."""
+    """Cell (i, j) of each position on a raster over ``bounds``, clamped (docs/method.md §4)."""
     box = _raster_box(bounds, shape)
     p = np.asarray(positions, dtype=float)
     fi = np.clip((p[..., 0] - box[0]) * box[2], 0.0, shape[0] - 1.0).astype(np.int64)
@@ -101,7 +101,7 @@ class FixedMode(Policy):
 
 @dataclass(frozen=True, eq=False)
 class RasterPolicy(Policy):
-    """One mode per cell of a grid over the workspace (SPEC §5); shape (nx, ny), i along x."""
+    """One mode per cell of a grid over the workspace (docs/method.md §4); shape (nx, ny)."""
 
     modes: np.ndarray
     bounds: np.ndarray
@@ -156,7 +156,7 @@ def _code_table(n_sensors: int, mapping: Mapping[int, int], default: int) -> np.
 
 @dataclass(frozen=True, eq=False)
 class _SensedPolicy(Policy):
-    """Common part of the policies that see the world through comparators (SPEC §10)."""
+    """Common part of the policies that see the world through comparators (docs/method.md §7)."""
 
     sensors: tuple[Comparator, ...]
 
@@ -176,7 +176,7 @@ class _SensedPolicy(Policy):
 
 @dataclass(frozen=True, eq=False)
 class RegionPolicy(_SensedPolicy):
-    """Sensor bits → mode (SPEC §5); a code not in ``table`` gets σ0."""
+    """Sensor bits → mode (docs/method.md §4); a code not in ``table`` gets σ0."""
 
     table: Mapping[int, int] = field(default_factory=dict)
 
@@ -195,7 +195,7 @@ class RegionPolicy(_SensedPolicy):
 
 @dataclass(frozen=True, eq=False)
 class ContinuousRegionPolicy(_SensedPolicy):
-    """Sensor bits → an imaginary source location (x, y) (SPEC §5, §12).
+    """Sensor bits → an imaginary source location (x, y) (docs/method.md §4, §10).
 
     A code without a location gets σ0. Actuator k + 1 of the plan is the k-th location
     in sorted code order.

@@ -1,4 +1,4 @@
-"""Chemical-comparator sensors and the regions they sense (SPEC §10, paper Sec. VI).
+"""Chemical-comparator sensors and the regions they sense (paper Sec. VI; docs/method.md §7).
 
 A comparator ``(i, j)`` reads 1 where source i's concentration ``1 / max(r_i, eps)^2``
 exceeds source j's, i.e. on source i's side of the perpendicular bisector of the two
@@ -6,7 +6,7 @@ sources. A set of comparators splits the workspace D into convex *regions*, one 
 vector of sensor bits (the region *code*, bit k = reading of sensor k). This module
 names and parses sensor sets, computes codes for positions, finds which comparators
 are equivalent on D, and builds the exact region geometry (a line arrangement clipped
-to D) used to count regions and to draw stratified starts for the projection (§11).
+to D) used to count regions and to draw stratified starts for the projection (docs/method.md §8.2).
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ class SensorError(ValueError):
 
 @dataclass(frozen=True, order=True)
 class Comparator:
-    """Chemical comparator (i, j), 1-based, i < j: reads 1 where c_i > c_j (SPEC §10)."""
+    """Chemical comparator (i, j), 1-based, i < j: reads 1 where c_i > c_j (docs/method.md §7.1)."""
 
     i: int
     j: int
@@ -78,7 +78,7 @@ class Comparator:
 
 @dataclass(frozen=True, eq=False)
 class RegionMap:
-    """Exact convex cells of D sensed by a set of comparators, one per code (SPEC §10).
+    """Exact convex cells of D sensed by a set of comparators, one per code (docs/method.md §7.2).
 
     ``codes`` is sorted; ``polygons[k]`` (counter-clockwise vertices, shape (m, 2)),
     ``areas[k]`` and ``centroids[k]`` belong to ``codes[k]``. Arrays are read-only;
@@ -109,7 +109,7 @@ class RegionMap:
 # Library and parsing
 # ----------------------------------------------------------------------------------------
 def comparator_library(scn: Scenario) -> tuple[Comparator, ...]:
-    """All comparators i < j of the scenario's sources, lexicographic (SPEC §10 library)."""
+    """All comparators i < j of the scenario's sources, lexicographic (paper Sec. VI)."""
     n = scn.n_sources
     return tuple(Comparator(i, j) for i in range(1, n + 1) for j in range(i + 1, n + 1))
 
@@ -143,7 +143,7 @@ def _parse_item(item: object, n: int) -> Comparator:
 
 
 def parse_sensors(spec: str | Sequence[str | Comparator], scn: Scenario) -> tuple[Comparator, ...]:
-    """Sensors from a design name or a list of comparator names, in bit order (SPEC §10).
+    """Sensors from a design name or a list of comparator names, in bit order (docs/method.md §7.3).
 
     ``spec`` is ``"low"`` (1/2, 1/5), ``"medium"`` (1/2, 1/3, …, 1/n: source 1 against
     every other source), ``"high"`` (``distinct_comparators``), a comma-separated string
@@ -204,7 +204,7 @@ def sensor_pairs(sensors: Sequence[Comparator]) -> np.ndarray:
 # ----------------------------------------------------------------------------------------
 def region_codes(positions: np.ndarray, scn: Scenario,
                  sensors: Sequence[Comparator]) -> np.ndarray:
-    """Region code of each position (..., 2): bit k = 1 << k is sensor k's reading (SPEC §10).
+    """Region code of each position (..., 2): bit k is sensor k's reading (docs/method.md §7.1).
 
     Reading ``max(r_i, eps) < max(r_j, eps)`` (squared, so no root and no division): a
     position on a source gives ``eps`` there and stays finite.
@@ -239,7 +239,7 @@ def region_codes(positions: np.ndarray, scn: Scenario,
 # Bisector geometry and equivalence
 # ----------------------------------------------------------------------------------------
 def bisector(comp: Comparator, scn: Scenario) -> tuple[np.ndarray, float]:
-    """Unit normal n and offset c of the bisector: comparator reads 1 iff n·p < c (SPEC §10).
+    """Unit normal n and offset c of the bisector: reads 1 iff n·p < c (docs/method.md §7.1).
 
     For coincident sources (no bisector) returns n = 0, c = 0: the comparator never reads 1.
     """
@@ -291,7 +291,7 @@ def _line_groups(scn: Scenario, sensors: Sequence[Comparator]) -> tuple[np.ndarr
 
 
 def equivalence_classes(scn: Scenario) -> tuple[tuple[Comparator, ...], ...]:
-    """Library comparators grouped by identical split of D up to complement (SPEC §10).
+    """Library comparators grouped by identical split of D up to complement (docs/method.md §7.1).
 
     Exact, from the bisector lines: two comparators whose bisectors cut the interior of
     D are equivalent iff the lines coincide. Comparators whose bisector misses the
@@ -308,7 +308,10 @@ def equivalence_classes(scn: Scenario) -> tuple[tuple[Comparator, ...], ...]:
 
 
 def distinct_comparators(scn: Scenario) -> tuple[Comparator, ...]:
-    """First member of each equivalence class: the library without redundant splits (SPEC §10)."""
+    """First member of each equivalence class: the library without redundant splits.
+
+    The equivalence is decided exactly, up to complement (docs/method.md §7.1).
+    """
     return tuple(c[0] for c in equivalence_classes(scn))
 
 
@@ -347,7 +350,7 @@ def _clip(poly: np.ndarray, s: np.ndarray, keep_negative: bool, tol: float) -> n
 
 
 def region_map(scn: Scenario, sensors: Sequence[Comparator]) -> RegionMap:
-    """Exact regions of D for a sensor set: D split by each distinct bisector (SPEC §10).
+    """Exact regions of D for a sensor set: D split by each distinct bisector (docs/method.md §7.2).
 
     Starts from the rectangle D and cuts every convex cell by each distinct bisector line
     in turn (half-plane clipping with a small tolerance); coincident lines of equivalent
@@ -397,13 +400,13 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
 
 
 def count_regions(scn: Scenario, sensors: Sequence[Comparator]) -> int:
-    """Number of distinct sensed regions of D, exact from the clipped arrangement (SPEC §10)."""
+    """Number of distinct sensed regions of D, exact (docs/method.md §7.2)."""
     return region_map(scn, sensors).n_regions
 
 
 def sample_in_regions(rmap: RegionMap, n_per_region: int,
                       seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """n uniform points inside each region, grouped in codes order, seeded (SPEC §11 starts).
+    """n uniform points inside each region, grouped in codes order, seeded (docs/method.md §8.2).
 
     Each convex cell is fan-triangulated; a triangle is picked with probability
     proportional to its area and a point drawn uniformly in it. Returns ``starts``

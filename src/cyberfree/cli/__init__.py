@@ -71,7 +71,7 @@ def simulate(start, mode, controller, steps, as_json, scenario) -> None:
 @scenario_option
 @user_errors
 def evaluate(controller, n, seed, as_json, out, scenario) -> None:
-    """Evaluate a controller over seeded Monte-Carlo rollouts (SPEC §8)."""
+    """Evaluate a controller over seeded Monte-Carlo rollouts (docs/method.md §5.3)."""
     from ..api import evaluate_controller
 
     scn = load_scenario(scenario)

@@ -17,7 +17,7 @@ from ._common import InputError, dump, json_option, scenario_option, user_errors
                    "(σ0 is always included), e.g. \"1,2,3;1,4\". "
                    "Default: the paper's \"1,2,3,4,5,6;1,2,3;1,4\".")
 @click.option("--iterate", is_flag=True,
-              help="Iterate Algorithm 2 against the projected policy (SPEC §11 option).")
+              help="Iterate Algorithm 2 against the projected policy (docs/method.md §8.3).")
 @scenario_option
 @click.option("--out", type=click.Path(path_type=Path), default=None, metavar="DIR",
               help="Write Fig. 12-14, each design's hardware and result.json into DIR.")

@@ -15,7 +15,7 @@ from ._common import InputError, dump, json_option, scenario_option, user_errors
 @json_option
 @user_errors
 def sensors_command(scenario, as_json) -> None:
-    """The comparator library: equivalence classes and exact region counts (SPEC §10)."""
+    """The comparator library: equivalence classes and exact region counts (docs/method.md §7)."""
     from ..stages.sensors import sensor_library_summary
 
     summary = sensor_library_summary(load_scenario(scenario))

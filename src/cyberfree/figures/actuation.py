@@ -33,7 +33,7 @@ def plot_line_search_profile(scn: Scenario, profile: MigProfile,
 
     Each panel draws, for every mode i, ``[σ⁰ = i] − γ·d_i`` against the position on the
     line (symmetric-log scale: linear within ±1); the background is the mode the update
-    rule assigns there (the largest curve, SPEC §9); where σ⁰ is σ0 its curve is the
+    rule assigns there (the largest curve, docs/method.md §6.1); where σ⁰ is σ0 its curve is the
     dashed level 1 that another mode must overtake.
     """
     gammas = tuple(profile.gammas if gammas is None else gammas)

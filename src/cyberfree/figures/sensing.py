@@ -2,7 +2,7 @@
 the colour code of source locations, the actuator subsets, and the projected designs.
 
 A source location (x, y) is drawn in the colour RGB = ((x − x0)/(x1 − x0), 0.5,
-(y − y0)/(y1 − y0)) — the paper's (x/4, 0.5, y/6) for D = [0, 4] × [0, 6] (SPEC §12).
+(y − y0)/(y1 − y0)) — the paper's (x/4, 0.5, y/6) for D = [0, 4] × [0, 6] (docs/method.md §10.2).
 Every function takes result data and returns a ``Figure``; nothing here simulates.
 """
 

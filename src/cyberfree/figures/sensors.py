@@ -109,7 +109,7 @@ def plot_comparator(scn: Scenario, comp: Comparator, ax=None, *, title: str | No
 
 def plot_bisectors(scn: Scenario, classes: Sequence[Sequence[Comparator]], ax=None, *,
                    title: str | None = None):
-    """Every comparator's bisector in one panel, one colour per equivalence class (SPEC §10)."""
+    """Every comparator's bisector, one colour per equivalence class (docs/method.md §7.1)."""
     fig, ax = _axes(ax)
     cmap = plt.get_cmap("tab10")
     for k, cls in enumerate(classes):

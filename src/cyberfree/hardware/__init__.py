@@ -1,4 +1,6 @@
-"""Region policy -> buildable logic: truth table, minimised SOP, Verilog, diagrams (SPEC §13).
+"""Region policy -> buildable logic: truth table, minimised SOP, Verilog, diagrams.
+
+The reading of the paper's hardware step: docs/method.md §9.
 
 Input is plain data (sensor names, occurring region codes, code -> mode table, actuator
 ids); nothing here depends on the rest of cyberfree.

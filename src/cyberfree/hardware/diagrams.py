@@ -1,4 +1,4 @@
-"""Decision diagram (reduced, ordered, don't-care aware) and circuit diagram as SVG (SPEC §13).
+"""Decision diagram (reduced, ordered, don't-care aware) and circuit diagram as SVG (Fig. 9-10).
 
 Both figures are drawn without global state: the decision diagram on a bare matplotlib
 ``Figure`` (no pyplot, so no backend switch), the circuit with schemdraw's own SVG canvas.

@@ -1,4 +1,4 @@
-"""Truth table of a region policy and its minimised sum-of-products logic (SPEC §13).
+"""Truth table of a region policy and its minimised sum-of-products logic (docs/method.md §9.1).
 
 A region policy maps the code of a sensor region (sensor k is bit k, LSB first; a
 comparator "i/j" reads 1 when source i's concentration exceeds source j's) to a mode
@@ -556,7 +556,7 @@ def minimise(
     slack: int = 1,
     budget: int = 256,
 ) -> LogicDesign:
-    """Minimised SOP per used actuator (SPEC §13), verified on every occurring code.
+    """Minimised SOP per used actuator (docs/method.md §9.1), verified on every occurring code.
 
     For each actuator, sympy ``SOPform`` (all unseen codes don't-cares) runs over the
     candidate supports: every smallest set of sensors that separates the actuator's codes

@@ -1,4 +1,4 @@
-"""Synthesisable Verilog, a self-checking bench, and iverilog / yosys runs (SPEC §13)."""
+"""Synthesisable Verilog, a self-checking bench, and iverilog / yosys runs (docs/method.md §9)."""
 
 from __future__ import annotations
 

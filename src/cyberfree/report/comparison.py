@@ -1,4 +1,4 @@
-"""The paper-vs-measured table (SPEC §14) and the summary of every design, from metrics."""
+"""The paper-vs-measured table (docs/method.md §11.3) and the summary of every design."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ def _trend(names: Sequence[str], values: Sequence[float]) -> str:
 
 
 def paper_comparison(metrics: dict) -> list[dict]:
-    """Every claim of SPEC §14 with the paper's value, the measured one and a verdict."""
+    """Every claim of docs/method.md §11.3: the paper's value, the measured one, a verdict."""
     rows: list[dict] = []
     sensors = metrics.get("sensors")
     if sensors:

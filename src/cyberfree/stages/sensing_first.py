@@ -46,7 +46,7 @@ FIGURES = {"fig12": "fig12_sensing_first_regions", "fig13": "fig13_source_locati
 # ----------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class SensingFirstProjection:
-    """One projected design (SPEC §12): an actuator subset and the design it became.
+    """One projected design (docs/method.md §10.2): an actuator subset and the design it became.
 
     ``design`` is the same :class:`~cyberfree.stages.sensors.SensorDesign` the sensors
     stage builds (Algorithm 2 against the continuous region policy with modes
@@ -111,7 +111,7 @@ class SensingFirstProjection:
 
 @dataclass(frozen=True, eq=False)
 class SensingFirstResult:
-    """The continuous region policy, its evaluation, and every projection (SPEC §12)."""
+    """The continuous region policy, its evaluation, and every projection (docs/method.md §10)."""
 
     synthesis: SensingFirstSynthesis
     evaluation: Evaluation = field(repr=False)
@@ -123,7 +123,7 @@ class SensingFirstResult:
         return self.synthesis.n_regions
 
     def to_dict(self) -> dict:
-        """The CLI's JSON document (SPEC §12; issue 5 item 4)."""
+        """The CLI's JSON document: the policy, its evaluation and every projection."""
         ev = self.evaluation
         syn = self.synthesis
         return {
@@ -159,7 +159,7 @@ def sensing_first(
     progress: Callable[[str], None] | None = None,
     **search: Any,
 ) -> SensingFirstResult:
-    """Sensing first, end to end (SPEC §12, paper Sec. VII-VIII).
+    """Sensing first, end to end (paper Sec. VII-VIII; docs/method.md §10).
 
     1. the continuous region policy (:func:`continuous_region_policy`, or ``synthesis``);
     2. per actuator subset (``"1,2,3;1,4"`` or a sequence; default the paper's three,
@@ -277,7 +277,7 @@ def _trend(result: SensingFirstResult) -> dict:
 
 def occupancy(scn: Scenario, histogram: np.ndarray, reference: np.ndarray,
               radius: float = 0.3) -> dict:
-    """What makes up KL(P‖Q) (SPEC §7): the divergence split by where P's mass lies.
+    """What makes up KL(P‖Q) (paper Eq. 6): the divergence split by where P's mass lies.
 
     ``kl_unvisited``: the terms of the bins the design never visits (P mass the design
     misses entirely; the pseudo-count makes these large); ``kl_near_goal``: visited bins

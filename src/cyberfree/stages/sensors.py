@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..describe import named_region_counts
 from ..io import relative_path
 from ..metrics import Evaluation, evaluate, ideal_reference
 from ..policies import Policy, RegionPolicy
@@ -24,7 +25,6 @@ from ..sensors import (
     Comparator,
     RegionMap,
     comparator_library,
-    count_regions,
     distinct_comparators,
     equivalence_classes,
     parse_sensors,
@@ -45,7 +45,7 @@ __all__ = [
     "sensor_library_summary",
 ]
 
-#: what the paper reports (Sec. VI, Fig. 7 and 12); our exact counts are for SPEC's D
+#: what the paper reports (Sec. VI, Fig. 7 and 12); our exact counts are for the scenario's D
 PAPER_REGION_COUNTS = {"medium": 9, "high": 32}
 
 #: file stems of the stage's figures
@@ -59,16 +59,10 @@ FIGURES = {"fig7": "fig7_sensor_library", "fig9": "fig9_low_design",
 def sensor_library_summary(scn: Scenario) -> dict:
     """Library size, distinct comparators, equivalence classes and exact region counts."""
     classes = equivalence_classes(scn)
-    regions = {}
-    for name in NAMED_DESIGNS:
-        try:
-            regions[name] = count_regions(scn, parse_sensors(name, scn))
-        except ValueError:  # a named design that this scenario's sources cannot form
-            regions[name] = None
     return {"comparators": len(comparator_library(scn)),
             "distinct": len(distinct_comparators(scn)),
             "classes": [[c.name for c in cls] for cls in classes],
-            "regions": regions}
+            "regions": named_region_counts(scn)}
 
 
 # ----------------------------------------------------------------------------------------
@@ -116,7 +110,7 @@ def closed_loop_recheck(scn: Scenario, sensors: tuple[Comparator, ...], logic,
 
 @dataclass(frozen=True, eq=False)
 class SensorDesign:
-    """A projected design with its scores and its hardware (SPEC §11, §13).
+    """A projected design with its scores and its hardware (docs/method.md §8, §9).
 
     ``table`` is the design (code → mode over the regions of D): the one-pass projection
     (the paper's) unless ``design_table == "iterated"``. ``projection`` is the full
@@ -221,7 +215,7 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
                    reference_label: str | None = None) -> SensorDesign:
     """Project ``reference`` onto ``sensors_spec`` and turn the result into hardware.
 
-    SPEC §11 + §13. ``reference`` defaults to Algorithm 1's final policy (cached);
+    Paper Alg. 2; docs/method.md §8, §9. ``reference`` defaults to Algorithm 1's final policy;
     ``modes`` are the candidate actuators (default σ0 and every source; σ0 always joins).
     Projection (``n_per_region``, ``seed``; ``iterate`` also runs the iterated projection
     and evaluates its table), evaluation against the ideal ``eval_reference`` (h, KL, cost,

@@ -1,4 +1,6 @@
-"""The chattering policy of Fig. 4: the pointwise optimal mode on a fine raster (SPEC §9).
+"""The chattering policy of Fig. 4: the pointwise optimal mode on a fine raster.
+
+The reading of the paper: docs/method.md §6.3.
 
 Each cell centre gets one seeded velocity, uniform in ``[−vmax, vmax]²``, and the mode that
 minimises the episode cost of holding it for the MPC horizon T from that state and then
@@ -22,7 +24,7 @@ __all__ = ["ChatteringResult", "chattering_policy", "hold_then_follow_costs"]
 
 @dataclass(frozen=True, eq=False)
 class ChatteringResult:
-    """The chattering raster, the costs that chose it, and its evaluation (SPEC §8)."""
+    """The chattering raster, the costs that chose it, and its evaluation (docs/method.md §5.3)."""
 
     policy: RasterPolicy = field(repr=False)
     velocities: np.ndarray = field(repr=False)  # (nx, ny, 2) sampled velocity per cell
@@ -72,7 +74,7 @@ def chattering_policy(scn: Scenario, follow: RasterPolicy, *,
                       resolution: tuple[int, int] = (80, 120), seed: int | None = None,
                       reference: Reference | str | None = "mpc",
                       evaluation: bool = True) -> ChatteringResult:
-    """The pointwise optimal raster (Fig. 4), evaluated like any design (SPEC §9, §8).
+    """The pointwise optimal raster (Fig. 4), evaluated like any design (docs/method.md §6.3, §5.3).
 
     All cells × modes are one batch of rollouts. ``seed`` (default
     ``scn.seeds.chattering``) draws the velocities; ties go to the lowest mode number.

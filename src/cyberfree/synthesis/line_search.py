@@ -1,4 +1,4 @@
-"""Algorithm 1 — actuation first: mode insertion gradient + line search (SPEC §9, paper Sec. V).
+"""Algorithm 1 — actuation first: mode insertion gradient + line search (paper Sec. V, Alg. 1).
 
 From a start policy (default: σ0 everywhere), every iteration computes the mode insertion
 gradient ``d^k`` of every raster cell (at rest) against the current policy in one batched
@@ -59,7 +59,7 @@ class Iterate:
 
     ``mean_cost`` is J, the objective of the line search: the mean episode cost over the
     ``n_line_search`` seeded starts. h, KL, final distance and ``eval_cost`` come from the
-    design evaluation over the ``n_eval`` starts (SPEC §8), KL against the discrete MPC.
+    design evaluation over the ``n_eval`` starts (docs/method.md §5.3), KL against the discrete MPC.
     ``gamma`` is the accepted step size (None for the start policy, k = 0).
     """
 
@@ -110,7 +110,7 @@ class MigProfile:
         return onehot - gamma * self.mig
 
     def assigned(self, gamma: float) -> np.ndarray:
-        """Mode assigned on the line at step size γ (the update rule of SPEC §9)."""
+        """Mode assigned on the line at step size γ (docs/method.md §6.1)."""
         return switch_cells(self.modes, self.mig, gamma)
 
 
@@ -158,7 +158,9 @@ def cell_states(policy: RasterPolicy) -> np.ndarray:
 
 
 def switch_cells(modes: np.ndarray, mig: np.ndarray, gamma: float) -> np.ndarray:
-    """SPEC §9 update: a cell takes ``argmin_i d_i`` where ``−γ·d_min > 1``, else keeps its mode.
+    """Update rule (docs/method.md §6.1): a cell takes ``argmin_i d_i`` where ``−γ·d_min > 1``.
+
+    Every other cell keeps its mode.
 
     ``modes`` (...,), ``mig`` (..., n_modes) with ``d`` relative to ``modes`` (so
     ``d[mode] = 0``). Returns the new modes (same shape as ``modes``).
@@ -236,7 +238,7 @@ def actuation_first(
     reference: Reference | str = "mpc",
     progress: Progress = None,
 ) -> ActuationFirstResult:
-    """Algorithm 1 of the paper (SPEC §9): low-complexity raster policy by MIG line search.
+    """Algorithm 1 of the paper (docs/method.md §6): a low-complexity raster policy by MIG search.
 
     Parameters
     ----------

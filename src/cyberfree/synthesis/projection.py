@@ -1,4 +1,4 @@
-"""Algorithm 2: projection of a policy onto the regions of a sensor set (SPEC §11, paper Alg. 2).
+"""Algorithm 2: projection of a policy onto the regions of a sensor set (paper Alg. 2).
 
 For every region r of the sensor set and every candidate mode s, rollouts start inside r
 (stratified, seeded), apply s while the cell is in r and the reference policy C outside,
@@ -42,7 +42,7 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class ProjectionResult:
-    """What Algorithm 2 found (SPEC §11). Arrays are read-only; equality is identity.
+    """What Algorithm 2 found (docs/method.md §8). Arrays are read-only; equality is identity.
 
     ``codes`` are the regions (occurring codes of ``sensors`` in D, sorted); ``cost[k, m]`` is
     the mean time-to-goal cost of region ``codes[k]`` under candidate ``modes[m]`` in the last
@@ -125,7 +125,7 @@ class ProjectionResult:
 
 
 def candidate_modes(scn: Scenario, modes: Sequence[int] | None) -> tuple[int, ...]:
-    """Sorted unique candidate modes with σ0 always included (SPEC §11)."""
+    """Sorted unique candidate modes with σ0 always included (docs/method.md §8.2)."""
     if modes is None:
         modes = range(scn.n_sources + 1)
     out = sorted({0, *(int(m) for m in modes)})
@@ -137,7 +137,7 @@ def candidate_modes(scn: Scenario, modes: Sequence[int] | None) -> tuple[int, ..
 
 def stratified_starts(scn: Scenario, sensors: Sequence[Comparator], n_per_region: int,
                       seed: int) -> np.ndarray:
-    """``n_per_region`` starts at rest inside each region of ``sensors``, seeded (SPEC §11).
+    """``n_per_region`` starts at rest inside each region of ``sensors`` (docs/method.md §8.2).
 
     Exact uniform sampling in each convex cell of the clipped arrangement (the outcome of
     per-region rejection sampling, without rejections). Returns states (R·N, 4).
@@ -208,7 +208,8 @@ def project(scn: Scenario, reference: Policy, sensors: str | Sequence[str | Comp
             starts: np.ndarray | None = None) -> ProjectionResult:
     """Project ``reference`` onto the regions of ``sensors`` with candidate ``modes`` (Alg. 2).
 
-    SPEC §11. ``sensors`` is a design name, a list like ``"1/2,3/6"`` or Comparators;
+    Paper Alg. 2; docs/method.md §8. ``sensors`` is a design name, a list like ``"1/2,3/6"``
+    or Comparators;
     ``modes`` defaults to every mode 0..n (σ0 is always added). Starts: ``n_per_region``
     (default ``scn.montecarlo.n_projection``) per region, stratified and seeded with
     ``seed`` (default ``scn.seeds.projection``); or explicit ``starts`` (n, 2 or 4), each

@@ -1,6 +1,6 @@
 """Sensing first: continuous actuation per sensed region, then projection onto actuators.
 
-SPEC §12, paper Sec. VII-VIII. The sensors are fixed (by default every distinct comparator
+Paper Sec. VII-VIII; docs/method.md §10. The sensors are fixed (by default every distinct comparator
 of the library); each sensed region gets an imaginary chemical source placed anywhere in
 the workspace. The locations are found by coordinate sweeps: every region starts pointing
 at the goal; in a sweep each region in turn takes the location that minimises the mean
@@ -11,7 +11,7 @@ shared compiled rollout kernel (:func:`region_location_costs`).
 
 The continuous policy is then projected (Algorithm 2, :mod:`cyberfree.synthesis.projection`)
 onto actuator subsets of the library, σ0 always included, and every design is evaluated
-against the continuous-actuation MPC (SPEC §3, §8).
+against the continuous-actuation MPC (docs/method.md §2, §5.3).
 """
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def subset_name(subset: Sequence[int]) -> str:
 
 def parse_actuators(spec: str | Sequence[str | Sequence[int]],
                     scn: Scenario) -> tuple[tuple[int, ...], ...]:
-    """Actuator subsets from ``"1,2,3;1,4"`` or a sequence of such items (SPEC §12).
+    """Actuator subsets from ``"1,2,3;1,4"`` or a sequence of such items (docs/method.md §10.2).
 
     Each subset is a comma-separated list of source ids 1..n (σ0 is implied and never
     written); subsets are separated by ``;``. Ids are sorted within a subset; duplicate
@@ -144,7 +144,7 @@ def region_location_costs(scn: Scenario, policy: ContinuousRegionPolicy, code: i
     Candidate k is the policy with region ``code``'s source moved to ``candidates[k]``,
     everything else unchanged. All K × N trajectories run in one call of the shared
     compiled rollout kernel (:func:`cyberfree.simulate.rollout` with a per-trajectory
-    location inside the region). Fixed horizon tf, cost ``Σ dt·ℓ + m`` (SPEC §2). Returns
+    location inside the region). Fixed horizon tf, cost ``Σ dt·ℓ + m`` (docs/method.md §1). Returns
     shape (K,), or (K, N) per-start costs with ``per_start=True``.
     """
     starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 4))
@@ -193,7 +193,7 @@ def search_location(cost: Callable[[np.ndarray], np.ndarray], start: Sequence[fl
                     bounds: np.ndarray, *, lattice: np.ndarray | None = None,
                     step: float = 0.25, min_step: float = 0.25 / 32,
                     max_rounds: int = 200) -> LocationSearch:
-    """Minimise a batched cost over points of the box ``bounds`` (SPEC §12 search).
+    """Minimise a batched cost over points of the box ``bounds`` (docs/method.md §10.1).
 
     ``cost(points (K, 2)) -> (K,)`` is called once per round with every candidate of the
     round. First ``start`` and the ``lattice`` points (if any) are scored together and the
@@ -232,7 +232,7 @@ def search_location(cost: Callable[[np.ndarray], np.ndarray], start: Sequence[fl
 # ----------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class SensingFirstSynthesis:
-    """A continuous region policy and how it was found (SPEC §12).
+    """A continuous region policy and how it was found (docs/method.md §10.1).
 
     ``locations``: region code → source location; ``region_costs``: code → mean episode
     cost of that region's starts at the end; ``history[s]``: mean episode cost over all
@@ -286,7 +286,7 @@ def continuous_region_policy(
     initial: Mapping[int, tuple[float, float]] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> SensingFirstSynthesis:
-    """Choose a source location per sensed region by coordinate sweeps (SPEC §12, Sec. VII).
+    """Choose a source location per sensed region by coordinate sweeps (docs/method.md §10.1).
 
     ``sensors`` default to every distinct comparator. Each region's starts are
     ``n_per_region`` (default ``montecarlo.n_projection``) seeded points drawn uniformly

@@ -1,4 +1,4 @@
-"""Slow, obvious twins of the compiled kernels (SPEC §2-§4), for equality tests."""
+"""Slow, obvious twins of the compiled kernels (docs/method.md §1-3), for equality tests."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ def run_modes(scn, s0, mode_of_state, steps, terminal=True):
 
 
 def mpc_mode(scn, s):
-    """The discrete MPC's choice at s: each mode held for T, Σ dt·ℓ + m (SPEC §3)."""
+    """The discrete MPC's choice at s: each mode held for T, Σ dt·ℓ + m (docs/method.md §2)."""
     best, best_m = np.inf, 0
     for m in range(scn.n_sources + 1):
         _, _, J = run_modes(scn, s, lambda _s, m=m: m, scn.horizon_steps)

@@ -1,4 +1,4 @@
-"""Tests of cyberfree.hardware: truth table, logic, Verilog and bench, diagrams (SPEC §13)."""
+"""cyberfree.hardware: truth table, logic, Verilog and bench, diagrams (docs/method.md §9)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Algorithm 1 (SPEC §9): the update rule by hand, the accept/stop rules, determinism, the
+"""Algorithm 1 (docs/method.md §6): the update rule by hand, the accept/stop rules, determinism, the
 chattering policy, the on-disk cache, and the quality bar on the paper's defaults."""
 
 from __future__ import annotations

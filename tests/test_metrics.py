@@ -1,4 +1,4 @@
-"""Graph entropy and K-L divergence: properties and evaluation of designs (SPEC §6-§8)."""
+"""Graph entropy and K-L divergence: properties and evaluation of designs (docs/method.md §5)."""
 
 import numpy as np
 import pytest

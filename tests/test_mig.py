@@ -1,4 +1,4 @@
-"""Mode insertion gradient (SPEC §4): sign and magnitude against finite differences."""
+"""Mode insertion gradient (paper Eq. 8-9): sign and magnitude against finite differences."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Algorithm 2 (SPEC §11): projection onto sensor regions, and the hardware it becomes (§13)."""
+"""Algorithm 2: projection onto regions, and the hardware it becomes (docs/method.md §8, §9)."""
 
 from __future__ import annotations
 
@@ -165,7 +165,7 @@ def test_bad_inputs_are_rejected(scn, reference):
         project(scn, reference, "low", starts=np.zeros((3, 3)))
 
 
-# -- the hardware a design becomes (SPEC §13) -----------------------------------------------
+# -- the hardware a design becomes (docs/method.md §9) --------------------------------------
 
 def _logic_of(scn, res):
     from cyberfree.hardware import design_from_policy

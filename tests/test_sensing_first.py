@@ -1,4 +1,4 @@
-"""Sensing first (SPEC §12, paper Sec. VII-VIII): location search, sweeps, projection onto
+"""Sensing first (paper Sec. VII-VIII; docs/method.md §10): location search, sweeps, projection onto
 actuator subsets, Fig. 12-14, ``cyberfree design sensing-first``. Small sizes throughout."""
 
 from __future__ import annotations

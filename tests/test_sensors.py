@@ -1,4 +1,4 @@
-"""Tests of chemical comparators, their equivalence and the exact sensed regions (SPEC §10)."""
+"""Chemical comparators, their equivalence and the exact sensed regions (docs/method.md §7)."""
 
 from __future__ import annotations
 

@@ -3,6 +3,8 @@
 A :class:`Scenario` holds every number of the environment: workspace, sources, goal,
 dynamics, cost weights, MPC horizon, Monte-Carlo sizes and seeds. It is read from TOML
 (``load_scenario``) and checked once, at the edge; everything downstream assumes it is valid.
+A file may start with ``base = "paper"`` (a built-in or a path relative to the file) and give
+only what differs: tables merge key by key, any other value (lists too) replaces the base's.
 """
 
 from __future__ import annotations
@@ -18,12 +20,28 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "paper_scenario"]
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "merge_tables", "paper_scenario",
+           "resolve_scenario"]
+
+#: bound of every coordinate (workspace, sources, goal): squares stay far from overflow
+MAX_COORD = 1e6
+#: smallest side of the workspace
+MIN_SIDE = 1e-6
+#: most sources: comparators grow as n^2 and actuator subsets as 2^n
+MAX_SOURCES = 32
+#: most steps in an episode (tf / dt)
+MAX_STEPS = 10_000_000
+#: most candidate locations of the continuous MPC's lattice over the workspace
+MAX_LATTICE = 10_000
+#: base files followed from one scenario file
+MAX_BASE_DEPTH = 8
 
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 PositiveInt = Annotated[int, Field(gt=0)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
-Interval = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+Coord = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_COORD, le=MAX_COORD)]
+Interval = Annotated[list[Coord], Field(min_length=2, max_length=2)]
+Seed = Annotated[int, Field(ge=0, le=2**63 - 1)]
 
 
 class ScenarioError(ValueError):
@@ -31,7 +49,8 @@ class ScenarioError(ValueError):
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+    # strict: a string, a bool or a float never passes for a number or a count
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class Workspace(_Section):
@@ -46,18 +65,21 @@ class Workspace(_Section):
             lo, hi = getattr(self, name)
             if not lo < hi:
                 raise ValueError(f"workspace.{name} must be [low, high] with low < high")
+            if hi - lo < MIN_SIDE:
+                raise ValueError(f"workspace.{name} must be at least {MIN_SIDE} wide; "
+                                 f"got [{lo}, {hi}]")
         return self
 
 
 class Sources(_Section):
     """Chemical source positions, 1-based ids in list order."""
 
-    positions: Annotated[list[Annotated[list[Finite], Field(min_length=2, max_length=2)]],
-                         Field(min_length=1)]
+    positions: Annotated[list[Annotated[list[Coord], Field(min_length=2, max_length=2)]],
+                         Field(min_length=1, max_length=MAX_SOURCES)]
 
 
 class Goal(_Section):
-    state: Annotated[list[Finite], Field(min_length=4, max_length=4)]
+    state: Annotated[list[Coord], Field(min_length=4, max_length=4)]
 
 
 class Dynamics(_Section):
@@ -77,11 +99,25 @@ class Cost(_Section):
     @field_validator("Q", "P1")
     @classmethod
     def _shape(cls, value: Any) -> Any:
-        arr = np.asarray(value, dtype=float)
-        if arr.shape not in ((4,), (4, 4)):
-            raise ValueError(
-                f"must be a length-4 diagonal or a 4x4 matrix; got shape {arr.shape}"
-            )
+        try:
+            shape = f"shape {np.asarray(value, dtype=float).shape}"
+        except ValueError:
+            shape = "rows of unequal length"
+        if shape not in ("shape (4,)", "shape (4, 4)"):
+            raise ValueError(f"must be a length-4 diagonal or a 4x4 matrix; got {shape}")
+        m = _as_matrix(value)
+        scale = max(float(np.abs(m).max()), 1.0)
+        if not np.allclose(m, m.T, rtol=0.0, atol=1e-12 * scale):
+            i, j = np.unravel_index(np.argmax(np.abs(m - m.T)), m.shape)
+            raise ValueError(f"must be symmetric; [{i}][{j}] = {m[i, j]} but "
+                             f"[{j}][{i}] = {m[j, i]}")
+        lowest = float(np.linalg.eigvalsh(m).min())
+        if lowest < -1e-12 * scale:
+            raise ValueError(f"must be positive semi-definite; its smallest eigenvalue is "
+                             f"{lowest:.6g} (a negative weight rewards moving away forever)")
+        if float(np.linalg.eigvalsh(m[:2, :2]).min()) <= 0:
+            raise ValueError("position weights (the x, y block) must be positive; "
+                             "otherwise the goal costs nothing to miss")
         return value
 
 
@@ -99,11 +135,11 @@ class MonteCarlo(_Section):
 
 
 class Seeds(_Section):
-    eval: Annotated[int, Field(ge=0)]
-    line_search: Annotated[int, Field(ge=0)]
-    projection: Annotated[int, Field(ge=0)]
-    chattering: Annotated[int, Field(ge=0)]
-    sensing_first: Annotated[int, Field(ge=0)]
+    eval: Seed
+    line_search: Seed
+    projection: Seed
+    chattering: Seed
+    sensing_first: Seed
 
 
 class Scenario(_Section):
@@ -134,8 +170,29 @@ class Scenario(_Section):
             )
         if self.dynamics.tf < self.dynamics.dt:
             raise ValueError("dynamics.tf must be at least one step dt")
+        if self.dynamics.tf / self.dynamics.dt > MAX_STEPS:
+            raise ValueError(f"dynamics.tf / dynamics.dt must be at most {MAX_STEPS} steps; "
+                             f"got {self.dynamics.tf / self.dynamics.dt:.4g}")
         if self.mpc.horizon < self.dynamics.dt:
             raise ValueError("mpc.horizon must be at least one step dynamics.dt")
+        if self.mpc.horizon > self.dynamics.tf:
+            raise ValueError(f"mpc.horizon must be at most the episode dynamics.tf = "
+                             f"{self.dynamics.tf}; got {self.mpc.horizon}")
+        lattice = np.prod(np.floor((self.bounds[:, 1] - self.bounds[:, 0])
+                                   / self.mpc.lattice_spacing) + 1)
+        if lattice > MAX_LATTICE:
+            raise ValueError(f"mpc.lattice_spacing {self.mpc.lattice_spacing} puts "
+                             f"{lattice:.4g} candidate locations on the workspace; at most "
+                             f"{MAX_LATTICE} (use a wider spacing)")
+        xy = self.source_xy
+        near = _SAME_POINT * float(np.abs(self.bounds).max() + 1.0)
+        gaps = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+        gaps[np.diag_indices(len(xy))] = np.inf
+        if gaps.min() <= near:
+            i, j = sorted(np.unravel_index(np.argmin(gaps), gaps.shape))
+            raise ValueError(f"sources.positions: sources {i + 1} and {j + 1} are the same "
+                             f"point ({xy[i, 0]}, {xy[i, 1]}); each source must be a "
+                             "distinct point")
         return self
 
     # Numeric views -------------------------------------------------------------------
@@ -200,7 +257,7 @@ class Scenario(_Section):
 
     def to_toml(self) -> str:
         """The scenario as TOML text that ``load_scenario`` reads back identically."""
-        lines = [f'name = "{self.name}"']
+        lines = [f"name = {json.dumps(self.name)}"]
         for section, values in self.model_dump().items():
             if section == "name":
                 continue
@@ -210,6 +267,9 @@ class Scenario(_Section):
         return "\n".join(lines) + "\n"
 
 
+_SAME_POINT = 1e-9  # sources closer than this (relative to the workspace) coincide
+
+
 def _as_matrix(value: list) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
     return np.diag(arr) if arr.ndim == 1 else arr
@@ -217,7 +277,8 @@ def _as_matrix(value: list) -> np.ndarray:
 
 def _format_error(err: ValidationError, source: str) -> str:
     first = err.errors()[0]
-    loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
+    # union members appear in the location as type names ("list[float]"); users never wrote them
+    loc = ".".join(str(p) for p in first["loc"] if not str(p).startswith(("list[", "float")))
     msg = first["msg"].removeprefix("Value error, ")
     if first["type"] == "extra_forbidden":
         return f"{source}: unknown key '{loc}'"
@@ -225,6 +286,8 @@ def _format_error(err: ValidationError, source: str) -> str:
         return f"{source}: missing key '{loc}'"
     got = first.get("input")
     got_s = "" if isinstance(got, dict) else f" (got {got!r})"
+    if not loc or msg.startswith(loc):  # a rule across fields names them itself
+        return f"{source}: {msg}"
     return f"{source}: {loc}: {msg}{got_s}"
 
 
@@ -238,29 +301,72 @@ def _validate(data: dict[str, Any], source: str) -> Scenario:
 BUILTIN = ("paper",)
 
 
-def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
-    """Load a built-in scenario by name (``"paper"``) or a TOML file by path.
+def merge_tables(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``: tables merge key by key, any other value replaces whole."""
+    merged = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = merge_tables(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
 
-    Raises :class:`ScenarioError` with one line naming the field and the rule.
-    """
-    text: str
+
+def _read_table(name_or_path: str | Path, relative_to: Path | None,
+                chain: tuple[str, ...]) -> tuple[dict[str, Any], str]:
+    """The TOML table of a built-in or a file with its base chain merged in, and its label."""
     if str(name_or_path) in BUILTIN:
         text = (resources.files("cyberfree") / "scenarios" / f"{name_or_path}.toml").read_text()
-        source = f"scenario '{name_or_path}'"
+        label, key, here = f"scenario '{name_or_path}'", f"builtin:{name_or_path}", None
     else:
         path = Path(name_or_path)
+        if relative_to is not None and not path.is_absolute():
+            path = relative_to / path
         if not path.is_file():
-            raise ScenarioError(
-                f"scenario: '{name_or_path}' is neither a built-in ({', '.join(BUILTIN)}) "
-                "nor an existing TOML file"
-            )
-        text = path.read_text()
-        source = f"scenario {path.name}"
+            where = f"base of {chain[-1]}: " if chain else "scenario: "
+            raise ScenarioError(f"{where}'{name_or_path}' is neither a built-in "
+                                f"({', '.join(BUILTIN)}) nor an existing TOML file")
+        label, key, here = f"scenario {path.name}", str(path.resolve()), path.parent
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as err:
+            raise ScenarioError(f"{label}: cannot be read as UTF-8 text: "
+                                f"{getattr(err, 'strerror', None) or err}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{source}: not valid TOML: {err}") from None
-    return _validate(data, source)
+        raise ScenarioError(f"{label}: not valid TOML: {err}") from None
+    if "base" not in data:
+        return data, label
+    base = data.pop("base")
+    if not isinstance(base, str) or not base.strip():
+        raise ScenarioError(f"{label}: base must be a built-in name ({', '.join(BUILTIN)}) or "
+                            f"a path to a scenario file, relative to this one; got {base!r}")
+    if key in chain:
+        raise ScenarioError(f"{label}: base files loop back to this file")
+    if len(chain) >= MAX_BASE_DEPTH:
+        raise ScenarioError(f"{label}: more than {MAX_BASE_DEPTH} base files in a chain")
+    parent, _ = _read_table(base, here, (*chain, key))
+    merged = merge_tables(parent, data)
+    if "name" not in data and here is not None:  # a cell of its own: not called "paper"
+        merged["name"] = path.stem
+    return merged, label
+
+
+def resolve_scenario(name_or_path: str | Path = "paper") -> dict[str, Any]:
+    """The scenario's table with every ``base`` merged in (not validated yet)."""
+    return _read_table(name_or_path, None, ())[0]
+
+
+def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
+    """Load a built-in scenario by name (``"paper"``) or a TOML file by path.
+
+    A file with ``base = NAME_OR_PATH`` gives only what differs from its base (see
+    :func:`merge_tables`); the resolved scenario is what is validated and fingerprinted.
+    Raises :class:`ScenarioError` with one line naming the field and the rule.
+    """
+    data, label = _read_table(name_or_path, None, ())
+    return _validate(data, label)
 
 
 def paper_scenario() -> Scenario:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import kernels as K
+from .memory import check_memory, rollout_bytes
 from .policies import Plan, Policy, mode_actuators
 from .scenario import Scenario
 from .sensors import Comparator, sensor_pairs
@@ -25,6 +26,8 @@ def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
     """``n`` starts uniform in the workspace at rest, from ``seed`` (SPEC §2, §8)."""
     if n <= 0:
         raise ValueError(f"n must be a positive count; got {n}")
+    check_memory(rollout_bytes(n, 0, record=False), f"{n} starts",
+                 "the number of trajectories (--n, montecarlo.n_*)")
     rng = np.random.default_rng(seed)
     (x0, x1), (y0, y1) = scn.bounds
     starts = np.zeros((n, 4))
@@ -137,9 +140,13 @@ def rollout(
     oinside = np.zeros((0, 2), np.int64)
     if inside is not None:
         plan, oinside = _with_inside(scn, plan, n, *inside)
-    args = kernel_args(scn, plan, steps=steps, goal_delta=goal_delta, penalty=penalty,
+    nsteps = scn.steps if steps is None else int(steps)
+    check_memory(rollout_bytes(n, nsteps, record=record, histogram=histogram),
+                 f"{n} rollouts x {nsteps} steps{' recording trajectories' if record else ''}",
+                 "the number of trajectories (--n, montecarlo.n_*) or the steps (--steps, "
+                 "dynamics.tf / dynamics.dt)" + (" or montecarlo.kl_grid" if histogram else ""))
+    args = kernel_args(scn, plan, steps=nsteps, goal_delta=goal_delta, penalty=penalty,
                        n_hold=n_hold)
-    nsteps = int(args["ipar"][K.I_STEPS])
     if hold is None:
         hold_arr = np.full(n, -1, np.int32)
     else:

@@ -2,30 +2,49 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import click
 import numpy as np
 
+from ..memory import ENV_MAX_MEMORY, parse_bytes
 from ..scenario import load_scenario
-from ._common import InputError, dump, scenario_option, user_errors
+from ._common import (
+    InputError,
+    OneLineErrors,
+    check_out_dir,
+    dump,
+    scenario_option,
+    user_errors,
+)
 
 CONTROLLERS = ("zero", "mpc", "mpc-continuous")
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="cyberfree")
-def main() -> None:
+@click.option("--max-memory", "max_memory", default=None, metavar="SIZE",
+              help=f"Memory cap of a run, e.g. 8GiB (default: ${ENV_MAX_MEMORY} or 4GiB); "
+                   "a run that needs more is refused before it starts.")
+@user_errors
+def main(max_memory) -> None:
     """cyberfree: algorithmic design of embodied intelligence (Pervan & Murphey 2020)."""
+    if max_memory is not None:  # the environment carries the cap to every layer and worker
+        os.environ[ENV_MAX_MEMORY] = str(parse_bytes(max_memory, "--max-memory"))
 
 
-def _parse_start(text: str) -> np.ndarray:
+def _parse_start(text: str, scn) -> np.ndarray:
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
         raise InputError(f"--start must be X,Y[,VX,VY] numbers; got {text!r}") from None
     if len(values) not in (2, 4) or not np.all(np.isfinite(values)):
         raise InputError(f"--start must be 2 or 4 finite numbers X,Y[,VX,VY]; got {text!r}")
+    (x0, x1), (y0, y1) = scn.bounds
+    if not (x0 <= values[0] <= x1 and y0 <= values[1] <= y1):
+        raise InputError(f"--start position must lie inside the workspace [{x0:g}, {x1:g}] x "
+                         f"[{y0:g}, {y1:g}]; got {text!r}")
     return np.array(values + [0.0, 0.0] if len(values) == 2 else values)
 
 
@@ -49,7 +68,8 @@ def simulate(start, mode, controller, steps, as_json, scenario) -> None:
         raise InputError(f"--mode must be in 0..{scn.n_sources}; got {mode}")
     if steps is not None and steps <= 0:
         raise InputError(f"--steps must be a positive count; got {steps}")
-    traj = simulate_one(scn, _parse_start(start), mode=mode, controller=controller, steps=steps)
+    traj = simulate_one(scn, _parse_start(start, scn), mode=mode, controller=controller,
+                        steps=steps)
     if as_json:
         dump(traj)
         return
@@ -79,6 +99,7 @@ def evaluate(controller, n, seed, as_json, out, scenario) -> None:
         raise InputError(f"--n must be a positive count; got {n}")
     if seed is not None and seed < 0:
         raise InputError(f"--seed must be >= 0; got {seed}")
+    check_out_dir(out)
     summary = evaluate_controller(scn, controller, n=n, seed=seed, out=out)
     if as_json:
         dump(summary)
@@ -120,6 +141,7 @@ def reproduce(out, seed, quick, scenario) -> None:
     from ..reproduce import OutputDirError, run_reproduction
 
     scn = load_scenario(scenario)
+    check_out_dir(out)
     try:
         result = run_reproduction(scn, out, seed=seed, quick=quick, echo=click.echo)
     except OutputDirError as err:
@@ -134,11 +156,13 @@ def design() -> None:
 
 # Each command lives in its own module; the groups above own the names.
 from .actuation_first import command as _actuation_first  # noqa: E402
+from .scenario import group as _scenario  # noqa: E402
 from .sensing_first import command as _sensing_first  # noqa: E402
 from .sensors import project_command as _project_sensors  # noqa: E402
 from .sensors import sensors_command as _sensors  # noqa: E402
 
 main.add_command(_sensors)
+main.add_command(_scenario)
 design.add_command(_actuation_first)
 design.add_command(_project_sensors)
 design.add_command(_sensing_first)

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import sys
+from pathlib import Path
 
 import click
 
+from ..memory import MemoryLimitError
 from ..scenario import ScenarioError
 from ..sensors import SensorError
 
@@ -23,7 +26,7 @@ def user_errors(fn):
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except (ScenarioError, SensorError, InputError) as err:
+        except (ScenarioError, SensorError, InputError, MemoryLimitError) as err:
             click.echo(f"error: {err}", err=True)
             sys.exit(2)
 
@@ -40,3 +43,42 @@ scenario_option = click.option(
     help="Built-in scenario name or a TOML scenario file.")
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON only.")
+
+
+def check_out_dir(out: Path | None, option: str = "--out") -> None:
+    """Refuse an output directory that cannot be created or written, before any work."""
+    if out is None:
+        return
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{option} {out}: exists and is not a directory")
+    parent = out
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{option} {out}: {parent} is a file, not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{option} {out}: no permission to write in {parent}")
+
+
+class OneLineErrors(click.Group):
+    """A command group whose usage errors (unknown option, bad value, missing argument) are
+    one line on stderr and exit code 2, like every other user error."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True,
+             **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.UsageError as err:
+            where = f" (see '{err.ctx.command_path} --help')" if err.ctx else ""
+            message = " ".join(err.format_message().split())
+            click.echo(f"error: {message}{where}", err=True)
+            sys.exit(2)
+        except click.ClickException as err:
+            err.show()
+            sys.exit(err.exit_code)
+        except click.Abort:
+            click.echo("Aborted!", err=True)
+            sys.exit(1)
+        sys.exit(rv if isinstance(rv, int) else 0)

@@ -9,7 +9,14 @@ from pathlib import Path
 import click
 
 from ..scenario import load_scenario
-from ._common import InputError, dump, json_option, scenario_option, user_errors
+from ._common import (
+    InputError,
+    check_out_dir,
+    dump,
+    json_option,
+    scenario_option,
+    user_errors,
+)
 
 MAX_CELLS = 1_000_000  # a raster larger than this is a typo, not a design
 
@@ -60,8 +67,7 @@ def command(scenario, eps_h, eps_j, resolution, chattering_resolution, out, as_j
     eps_j_v = parse_positive(eps_j, "--eps-j")
     res = parse_resolution(resolution)
     chat_res = parse_resolution(chattering_resolution, "--chattering-resolution")
-    if out is not None and out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
+    check_out_dir(out)
     scn = load_scenario(scenario)
 
     from ..io import write_json

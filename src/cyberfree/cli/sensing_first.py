@@ -8,7 +8,14 @@ from pathlib import Path
 import click
 
 from ..scenario import load_scenario
-from ._common import InputError, dump, json_option, scenario_option, user_errors
+from ._common import (
+    InputError,
+    check_out_dir,
+    dump,
+    json_option,
+    scenario_option,
+    user_errors,
+)
 
 
 @click.command("sensing-first")
@@ -37,8 +44,7 @@ def command(actuators, iterate, scenario, out, as_json) -> None:
             default_actuator_subsets(scn) if actuators is None else actuators, scn)
     except ActuatorError as err:
         raise InputError(f"--actuators: {err}") from None
-    if out is not None and out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
+    check_out_dir(out)
 
     from ..io import write_json
     from ..stages.sensing_first import compute, metrics_of, write_figures

@@ -7,7 +7,14 @@ from pathlib import Path
 import click
 
 from ..scenario import load_scenario
-from ._common import InputError, dump, json_option, scenario_option, user_errors
+from ._common import (
+    InputError,
+    check_out_dir,
+    dump,
+    json_option,
+    scenario_option,
+    user_errors,
+)
 
 
 @click.command("sensors")
@@ -61,8 +68,7 @@ def project_command(sensors, reference, out, iterate, scenario, as_json) -> None
 
     scn = load_scenario(scenario)
     parse_sensors(sensors, scn)  # reject a bad list before any work or output
-    if out is not None and out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
+    check_out_dir(out)
     ref = None
     if reference is not None:
         if not reference.is_file():

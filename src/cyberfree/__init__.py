@@ -13,6 +13,8 @@ Intelligence in Synthetic Cells" (IEEE T-ASE 2020). The layers, bottom up:
 
 from .api import controller_policy, evaluate_controller, simulate_one
 from .controllers import MPC, ContinuousMPC, mode_insertion_gradient
+from .describe import ScenarioFacts, check_scenario, scenario_facts
+from .memory import MemoryLimitError
 from .metrics import (
     Evaluation,
     GraphEntropy,
@@ -74,11 +76,11 @@ __all__ = [
     "actuation_first", "chattering_policy", "continuous_region_policy", "project",
     "project_design", "run_bench", "run_reproduction", "sensing_first",
     "MPC", "Comparator", "ContinuousMPC", "ContinuousRegionPolicy", "Evaluation", "FixedMode",
-    "GraphEntropy", "Plan", "Policy", "RasterPolicy", "Reference", "RegionMap",
-    "RegionPolicy", "RolloutResult", "Scenario", "ScenarioError",
-    "SensorError", "comparator_library", "controller_policy", "count_regions",
+    "GraphEntropy", "MemoryLimitError", "Plan", "Policy", "RasterPolicy", "Reference", "RegionMap",
+    "RegionPolicy", "RolloutResult", "Scenario", "ScenarioError", "ScenarioFacts",
+    "SensorError", "check_scenario", "comparator_library", "controller_policy", "count_regions",
     "distinct_comparators", "equivalence_classes", "evaluate", "evaluate_controller",
     "graph_entropy", "ideal_reference", "initial_conditions", "kl_divergence", "load_policy",
     "load_scenario", "mode_insertion_gradient", "paper_scenario", "parse_sensors",
-    "region_codes", "region_map", "rollout", "simulate_one", "transition_entropy",
+    "region_codes", "region_map", "rollout", "scenario_facts", "simulate_one", "transition_entropy",
 ]

@@ -1,4 +1,4 @@
-"""Ideal controllers (docs/method.md §2) and the mode insertion gradient (paper Eq. 8-9, §3)."""
+"""Ideal controllers (docs/method.md §2) and the mode insertion gradient (paper Eq. 8-9)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The synthetic-cell environment as validated, frozen data (SPEC §2, paper Sec. III).
+"""The synthetic-cell environment as validated, frozen data (paper Sec. III; docs/method.md §1).
 
 A :class:`Scenario` holds every number of the environment: workspace, sources, goal,
 dynamics, cost weights, MPC horizon, Monte-Carlo sizes and seeds. It is read from TOML
@@ -54,7 +54,7 @@ class _Section(BaseModel):
 
 
 class Workspace(_Section):
-    """The rectangle D where initial positions are drawn (SPEC §2)."""
+    """The rectangle D where initial positions are drawn (docs/method.md §1)."""
 
     x: Interval
     y: Interval
@@ -143,7 +143,7 @@ class Seeds(_Section):
 
 
 class Scenario(_Section):
-    """The environment of one study: a frozen, validated record (SPEC §2).
+    """The environment of one study: a frozen, validated record (docs/method.md §1).
 
     The numeric views (``sources``, ``goal``, ``Q`` …) are NumPy arrays derived from the
     validated fields; ``steps`` and ``horizon_steps`` are the step counts of tf and T.
@@ -370,5 +370,5 @@ def load_scenario(name_or_path: str | Path = "paper") -> Scenario:
 
 
 def paper_scenario() -> Scenario:
-    """The built-in scenario with the paper's values (SPEC §2)."""
+    """The built-in scenario with the paper's values (paper Sec. III; docs/method.md §1)."""
     return load_scenario("paper")

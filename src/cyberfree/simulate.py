@@ -1,4 +1,4 @@
-"""Batched rollouts of any policy (SPEC §2), and seeded initial conditions.
+"""Batched rollouts of any policy (docs/method.md §1), and seeded initial conditions.
 
 :func:`rollout` validates, lowers the policy to its :class:`~cyberfree.policies.Plan`,
 calls the compiled kernel once for the whole batch, and wraps what was asked for: costs and
@@ -23,7 +23,7 @@ __all__ = ["RolloutResult", "rollout", "initial_conditions", "kernel_args"]
 
 
 def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
-    """``n`` starts uniform in the workspace at rest, from ``seed`` (SPEC §2, §8)."""
+    """``n`` starts uniform in the workspace at rest, from ``seed`` (docs/method.md §5.3)."""
     if n <= 0:
         raise ValueError(f"n must be a positive count; got {n}")
     check_memory(rollout_bytes(n, 0, record=False), f"{n} starts",
@@ -124,15 +124,15 @@ def rollout(
     ----------
     steps : episode length in steps (default tf/dt).
     record : keep full trajectories and applied actuators.
-    histogram : (gx, gy) to count visited positions on a grid over D (SPEC §7).
+    histogram : (gx, gy) to count visited positions on a grid over D (docs/method.md §5.2).
     hold, n_hold : per-trajectory actuator forced for the first ``n_hold`` steps (-1: none).
-    goal_delta : goal mode of Algorithm 2 (SPEC §11): stop within δ of the goal; cost is
+    goal_delta : goal mode of Algorithm 2 (docs/method.md §8.1): stop within δ of the goal; cost is
         time to goal, or ``steps·dt + penalty·distance`` when not reached.
     inside : ``(sensors, codes, targets)``, one code and target per trajectory: trajectory i
         is driven by ``targets[i]`` while its region code under ``sensors`` is ``codes[i]``,
         by the policy elsewhere. A target is a discrete mode (integer array (n,): the inner
         loop of Algorithm 2, batched) or a source location (array (n, 2): candidate
-        locations of a region in sensing first, SPEC §12).
+        locations of a region in sensing first, docs/method.md §10.1).
     """
     plan = policy if isinstance(policy, Plan) else policy.plan(scn)
     starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 4))

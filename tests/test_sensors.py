@@ -125,7 +125,9 @@ def test_reading_on_a_source_is_finite_and_correct(scn):
 
 
 def test_eps_clamps_both_distances(scn):
-    wide = scn.with_changes(dynamics={"eps": 1.5})
+    # a scenario file may not have eps this wide (it breaks the bisector geometry), but the
+    # reading itself must still clamp both distances
+    wide = scn.model_copy(update={"dynamics": scn.dynamics.model_copy(update={"eps": 1.5})})
     c12 = [Comparator(1, 2)]  # sources (1, 5) and (3, 5)
     assert region_codes([2.0, 5.0], wide, c12) == 0  # both r < eps: a tie, not "exceeds"
     assert region_codes([1.8, 5.0], wide, c12) == 0  # x < 2 but r1, r2 < eps: a tie

@@ -193,6 +193,10 @@ class Scenario(_Section):
             raise ValueError(f"sources.positions: sources {i + 1} and {j + 1} are the same "
                              f"point ({xy[i, 0]}, {xy[i, 1]}); each source must be a "
                              "distinct point")
+        if 2 * self.dynamics.eps >= gaps.min():
+            raise ValueError(f"dynamics.eps must be less than half the smallest distance "
+                             f"between two sources ({gaps.min():.6g}), so that a comparator "
+                             f"reads the side of its bisector; got {self.dynamics.eps}")
         return self
 
     # Numeric views -------------------------------------------------------------------
@@ -323,8 +327,8 @@ def _read_table(name_or_path: str | Path, relative_to: Path | None,
         if relative_to is not None and not path.is_absolute():
             path = relative_to / path
         if not path.is_file():
-            where = f"base of {chain[-1]}: " if chain else "scenario: "
-            raise ScenarioError(f"{where}'{name_or_path}' is neither a built-in "
+            where = f"scenario {Path(chain[-1]).name}: base " if chain else "scenario: "
+            raise ScenarioError(f"{where}{str(name_or_path)!r} is neither a built-in "
                                 f"({', '.join(BUILTIN)}) nor an existing TOML file")
         label, key, here = f"scenario {path.name}", str(path.resolve()), path.parent
         try:

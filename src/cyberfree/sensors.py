@@ -126,18 +126,18 @@ def _parse_item(item: object, n: int) -> Comparator:
         m = _NAME_RE.match(label)
         if m is None:
             raise SensorError(
-                f"sensor '{label}' is malformed: a comparator is written 'i/j' with "
+                f"sensor {label!r} is malformed: a comparator is written 'i/j' with "
                 "source ids i and j, e.g. '1/2'"
             )
         i, j = int(m.group(1)), int(m.group(2))
     else:
         raise SensorError(f"sensor {item!r} is neither a name 'i/j' nor a Comparator")
     if i == j:
-        raise SensorError(f"sensor '{label}' compares source {i} with itself; need i != j")
+        raise SensorError(f"sensor {label!r} compares source {i} with itself; need i != j")
     for v in (i, j):
         if not 1 <= v <= n:
             raise SensorError(
-                f"sensor '{label}' names unknown source {v}; source ids are 1..{n}"
+                f"sensor {label!r} names unknown source {v}; source ids are 1..{n}"
             )
     return Comparator(min(i, j), max(i, j))
 

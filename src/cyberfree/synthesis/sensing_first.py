@@ -102,7 +102,7 @@ def parse_actuators(spec: str | Sequence[str | Sequence[int]],
                 raise ActuatorError("actuator list has an empty subset (check for a stray ';')")
             if not _IDS_RE.match(text):
                 raise ActuatorError(
-                    f"actuator subset '{text}' is malformed: write source ids separated by "
+                    f"actuator subset {text!r} is malformed: write source ids separated by "
                     "commas, subsets by ';', e.g. '1,2,3;1,4'")
             ids = [int(v) for v in text.split(",")]
             label = text

@@ -91,11 +91,12 @@ def problems(text: str, where: str, sections: set[str], own_page: bool = False) 
 
 def _path_problems(text: str, where: str, base: Path) -> list[str]:
     out = []
+    bases = [ROOT, base, *(d for d in (ROOT / "docs").rglob("*") if d.is_dir()), ROOT / "docs"]
     for m in MD_PATH.finditer(text):
         name = m.group(1)
         if Path(name).name in OUTPUT_NAMES:
             continue
-        if not any((b / name).exists() for b in (ROOT, ROOT / "docs", base)):
+        if not any((b / name).exists() for b in bases):
             out.append(f"{where}: {name} is not in the repository")
     return out
 

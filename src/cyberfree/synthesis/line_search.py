@@ -240,6 +240,9 @@ def actuation_first(
 ) -> ActuationFirstResult:
     """Algorithm 1 of the paper (docs/method.md §6): a low-complexity raster policy by MIG search.
 
+    J uses ``scn.montecarlo.n_line_search`` starts seeded ``scn.seeds.line_search``; h, KL
+    and final distance use the evaluation starts (``n_eval``, ``seeds.eval``).
+
     Parameters
     ----------
     start : the start policy σ⁰ (default σ0 everywhere). A raster of another shape, or any
@@ -250,9 +253,6 @@ def actuation_first(
     max_iter : cap on accepted iterations.
     reference : ideal controller for KL (default the discrete MPC).
     progress : callable receiving one terminal line per event; None = silent.
-
-    J uses ``scn.montecarlo.n_line_search`` starts seeded ``scn.seeds.line_search``; h, KL
-    and final distance use the evaluation starts (``n_eval``, ``seeds.eval``).
     """
     if eps_h <= 0 or eps_j <= 0:
         raise ValueError(f"eps_h and eps_j must be positive; got {eps_h}, {eps_j}")

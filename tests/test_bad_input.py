@@ -214,6 +214,7 @@ BROKEN = [
     (["reproduce", "--out", "{used}"], "not a previous reproduction"),
     (["reproduce", "--out", "{file}/sub"], "is a file"),
     (["reproduce", "--out", "{out}", "--seed", "x"], "'--seed'"),
+    (["reproduce", "--out", "{out}", "--seed", "-1"], "--seed -1: every scenario seed"),
     (["reproduce", "--out", "{out}", "--scenario", "{bad}"], "cost.Q"),
     # design actuation-first
     (["design", "actuation-first", "--eps-h", "nan", "--out", "{out}"], "--eps-h"),

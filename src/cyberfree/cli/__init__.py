@@ -142,6 +142,11 @@ def reproduce(out, seed, quick, scenario) -> None:
 
     scn = load_scenario(scenario)
     check_out_dir(out)
+    seeds = scn.seeds.model_dump()
+    if seed is not None and not (min(seeds.values()) + seed >= 0
+                                 and max(seeds.values()) + seed < 2**63):
+        raise InputError(f"--seed {seed}: every scenario seed plus the offset must be in "
+                         f"0..2^63-1; the seeds are {seeds}")
     try:
         result = run_reproduction(scn, out, seed=seed, quick=quick, echo=click.echo)
     except OutputDirError as err:

@@ -161,12 +161,16 @@ def design() -> None:
 
 # Each command lives in its own module; the groups above own the names.
 from .actuation_first import command as _actuation_first  # noqa: E402
+from .explore import explore_command as _explore  # noqa: E402
+from .explore import export_command as _export  # noqa: E402
 from .scenario import group as _scenario  # noqa: E402
 from .sensing_first import command as _sensing_first  # noqa: E402
 from .sensors import project_command as _project_sensors  # noqa: E402
 from .sensors import sensors_command as _sensors  # noqa: E402
 
 main.add_command(_sensors)
+main.add_command(_explore)
+main.add_command(_export)
 main.add_command(_scenario)
 design.add_command(_actuation_first)
 design.add_command(_project_sensors)

@@ -36,7 +36,7 @@ def sensors_command(scenario, as_json) -> None:
         click.echo(f"{name:>7}: {n} regions")
 
 
-def _load_reference(path: Path):
+def load_reference(path: Path):
     import zipfile
 
     from ..policies import load_policy
@@ -73,7 +73,7 @@ def project_command(sensors, reference, out, iterate, scenario, as_json) -> None
     if reference is not None:
         if not reference.is_file():
             raise InputError(f"--reference {reference}: no such file")
-        ref = _load_reference(reference)
+        ref = load_reference(reference)
     design = project_design(scn, sensors, ref, out=out, iterate=iterate,
                             design_table="iterated" if iterate else "one_pass",
                             reference_label=None if ref is None else str(reference))

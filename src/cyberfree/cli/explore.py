@@ -1,0 +1,143 @@
+"""``cyberfree explore`` (every design of a cell) and ``cyberfree export`` (one stored design)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..scenario import load_scenario
+from ._common import InputError, dump, json_option, scenario_option, user_errors
+
+
+class _Bar:
+    """A rich progress bar per phase (designs, fresh seed, hardware) on stderr."""
+
+    def __init__(self):
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.progress = Progress(
+            TextColumn("{task.description:>10}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TextColumn("ETA"),
+            TimeRemainingColumn(), console=Console(stderr=True), transient=False)
+        self.tasks: dict[str, int] = {}
+        self.first: dict[str, tuple[float, int]] = {}
+
+    def __enter__(self):
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.progress.__exit__(*exc)
+
+    def __call__(self, what: str, done: int, total: int) -> None:
+        import time
+
+        if what not in self.tasks:
+            self.tasks[what] = self.progress.add_task(what, total=total, completed=done,
+                                                      rate="")
+            self.first[what] = (time.perf_counter(), done)
+            return
+        t0, d0 = self.first[what]
+        dt = time.perf_counter() - t0
+        rate = f"{(done - d0) / dt:,.0f} {what}/s" if dt > 0 and what == "designs" else ""
+        self.progress.update(self.tasks[what], completed=done, rate=rate)
+
+
+@click.command("explore")
+@click.option("--out", type=click.Path(path_type=Path), required=True, metavar="DIR",
+              help="Store directory (designs.sqlite, front.json, explorer.html); reused to "
+                   "resume the same sweep.")
+@scenario_option
+@click.option("--sensors", default=None, metavar="LIST",
+              help="Sensor library to draw subsets from (default: every distinct comparator).")
+@click.option("--actuators", default=None, metavar="LIST",
+              help="Actuator library to draw subsets from, like 1,2,4 (default: all).")
+@click.option("--max-sensors", type=int, default=None, help="At most N sensors per design.")
+@click.option("--max-actuators", type=int, default=None, help="At most M actuators per design.")
+@click.option("--objectives", default="entropy,kl,cost", show_default=True,
+              help="Objectives of the front, all minimised: entropy, kl, cost, final_distance, "
+                   "sensors, actuators, regions, parts.")
+@click.option("--workers", type=int, default=None,
+              help="Local worker processes (default: one per core).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run on an existing Dask cluster: tcp://host:port or a scheduler file.")
+@click.option("--reference", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              metavar="FILE", help="Reference policy (.npz); default: Algorithm 1's result.")
+@json_option
+@user_errors
+def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuators, objectives,
+                    workers, scheduler, reference, as_json) -> None:
+    """Score every sensor x actuator design of a cell, store it, and rank its Pareto front."""
+    from ..explore.engine import EngineError
+    from ..explore.store import StoreError
+    from ..explore.sweep import explore
+    from .sensors import load_reference
+
+    scn = load_scenario(scenario)
+    if workers is not None and workers < 1:
+        raise InputError(f"--workers must be at least 1; got {workers}")
+    ref = None
+    if reference is not None:
+        if not reference.is_file():
+            raise InputError(f"--reference {reference}: no such file")
+        ref = load_reference(reference)
+    try:
+        with _Bar() as bar:
+            result = explore(scn, out, sensors=sensors, actuators=actuators,
+                             max_sensors=max_sensors, max_actuators=max_actuators,
+                             objectives=objectives, workers=workers, scheduler=scheduler,
+                             reference=ref, progress=bar)
+    except (StoreError, EngineError) as err:
+        raise InputError(str(err)) from None
+    if as_json:
+        dump(result.summary())
+        return
+    click.echo(f"{result.designs} designs ({result.evaluated} scored now) in "
+               f"{result.seconds:.1f} s; front: {int(result.front.on_front.sum())} designs in "
+               f"{len(result.groups)} score groups, hypervolume {result.hypervolume:.4f}")
+    for name, rec in result.named.items():
+        if rec is None:
+            click.echo(f"  paper {name}: not in this design space")
+        elif rec["on_front"]:
+            click.echo(f"  paper {name} ({rec['design']}): on the front")
+        else:
+            click.echo(f"  paper {name} ({rec['design']}): dominated by {rec['dominated_by']} "
+                       f"designs, additive epsilon {rec['epsilon_additive']:.3f}")
+    click.echo(f"explorer: {result.files.get('page', '-')}")
+
+
+@click.command("export")
+@click.argument("store_dir", type=click.Path(path_type=Path))
+@click.option("--design", "design", required=True, metavar="SENSORS:ACTUATORS",
+              help="A stored design, like '1/2,1/5:1,2,4'.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              metavar="DIR", help="Write the design's hardware exports here.")
+@json_option
+@user_errors
+def export_command(store_dir, design, out, as_json) -> None:
+    """Write the hardware (logic, Verilog + bench, diagrams, JSON) of any stored design."""
+    from ..explore.export import export_stored
+    from ..explore.store import StoreError
+
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory")
+    try:
+        summary = export_stored(store_dir, design, out)
+    except StoreError as err:
+        raise InputError(str(err)) from None
+    if as_json:
+        dump(summary)
+        return
+    click.echo(f"{summary['design']}: {summary['regions']} regions, gates = {summary['gates']}, "
+               f"h = {summary['entropy_nats']:.4f} nats, KL = {summary['kl_nats']:.4f} nats, "
+               f"J = {summary['mean_cost']:.2f}")
+    click.echo(f"wrote {out}")

@@ -1,0 +1,39 @@
+"""Hardware of front designs, built on the engine: minimised logic, Verilog, bench, gates.
+
+One build per distinct (sensor set, table): the truth table over the regions of D (other
+codes are don't-cares), the minimised sum of products, the Verilog module and its
+self-checking bench, the yosys gate count and the bench verdict under iverilog, as
+:func:`cyberfree.stages.sensors.project_design` builds them. The circuit's outputs are the
+actuators the table uses; an actuator of the design that no region chooses would be a
+constant-0 enable with no gates (docs/explore.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+__all__ = ["build_chunk", "build_one"]
+
+
+def build_one(sensor_names: Sequence[str], table: Mapping[int, int]) -> dict[str, Any]:
+    """Logic, HDL and tool verdicts of one region table (code → mode)."""
+    from ..hardware import check_hardware, design_from_policy, testbench, to_verilog
+
+    codes = sorted(int(c) for c in table)
+    modes = sorted({int(m) for m in table.values()} - {0})
+    logic = design_from_policy(list(sensor_names), codes, {int(c): int(m) for c, m in
+                                                          table.items()}, modes)
+    hw = check_hardware(logic, bench=True)
+    return {"gates": hw.gates, "bench_passed": hw.bench_passed,
+            "logic": logic.expression_strings("sensors"),
+            "literals": logic.n_literals, "terms": logic.n_terms,
+            "verilog": to_verilog(logic), "testbench": testbench(logic)}
+
+
+def build_chunk(inputs: Any, items: Sequence[tuple[int, Mapping[int, int]]]
+                ) -> list[dict[str, Any]]:
+    """:func:`build_one` for each ``(sensor mask, table)`` of a sweep's space."""
+    space = inputs.space
+    return [build_one([c.name for c in space.sensors_of(s_mask)], table)
+            for s_mask, table in items]

@@ -1,0 +1,215 @@
+"""Score a batch of designs: one projection per sensor set, every actuator subset from it.
+
+Paper Alg. 2 (one pass) per sensor set against the reference policy, with every library
+actuator as a candidate; in a one-pass projection a region's mean cost under a mode does
+not depend on the other candidates, so each actuator subset's table is the argmin over
+its own columns (ties to the lowest mode, as :func:`~cyberfree.synthesis.projection.project`
+breaks them). The distinct tables of a sensor set then run in one compiled call
+(:func:`cyberfree.sweep_kernels.score_tables`) on the evaluation starts; the scores equal
+those of :func:`cyberfree.metrics.evaluate` on the same design, bit for bit
+(docs/explore.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..metrics import Reference, evaluate, kl_divergence
+from ..policies import RasterPolicy, RegionPolicy, mode_actuators
+from ..scenario import Scenario
+from ..sensors import Comparator, region_map, sensor_pairs
+from ..simulate import initial_conditions
+from ..synthesis.projection import candidate_modes, projection_costs, stratified_starts
+from .space import DesignSpace
+
+__all__ = ["SweepInputs", "ScoredTable", "project_sensor_set", "score_vectors",
+           "score_sensor_set", "score_chunk", "rescore_chunk", "entropy_from_counts", "ROW_FIELDS"]
+
+#: the columns of a scored design, in the order :func:`score_chunk` returns them
+ROW_FIELDS = ("id", "sensors", "actuators", "n_sensors", "n_actuators", "regions",
+              "entropy_nats", "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance",
+              "table")
+
+
+@dataclass(frozen=True, eq=False)
+class SweepInputs:
+    """Everything a worker needs, shipped once: scenario, space, reference, ideal P, starts."""
+
+    scenario: Scenario
+    space: DesignSpace
+    reference: RasterPolicy = field(repr=False)
+    ideal: Reference = field(repr=False)
+    n_eval: int = 0
+    seed: int = 0
+
+    @property
+    def starts(self) -> np.ndarray:
+        return initial_conditions(self.scenario, self.n_eval, self.seed)
+
+
+@dataclass(frozen=True, eq=False)
+class ScoredTable:
+    """One distinct code → mode table of a sensor set, and its closed-loop scores."""
+
+    table: dict[int, int]
+    entropy_nats: float
+    kl_nats: float
+    mean_cost: float
+    mean_cost_se: float
+    mean_final_distance: float
+
+
+def entropy_from_counts(counts: np.ndarray) -> float:
+    """Graph entropy (nats) from transition counts listed in (from, to) code order.
+
+    The same expression as :func:`cyberfree.metrics.transition_entropy`, so equal counts in
+    equal order give the same float.
+    """
+    counts = counts[counts > 0]
+    p = counts / counts.sum()
+    return max(0.0, float(-(p * np.log(p)).sum()))
+
+
+def _entropy(codes: np.ndarray, k: int, trans: np.ndarray, off_keys: np.ndarray,
+             off_counts: np.ndarray) -> float:
+    """Entropy of one table's transitions: region pairs plus pairs through other codes,
+    all in (from, to) code order as :func:`~cyberfree.metrics.transition_counts` lists them."""
+    used = off_keys >= 0
+    if not used.any():  # row-major over regions sorted by code is already that order
+        return entropy_from_counts(trans.ravel())
+    i, j = np.nonzero(trans)
+    keys = np.concatenate([(codes[i] << k) | codes[j], off_keys[used]])
+    counts = np.concatenate([trans[i, j], off_counts[used]])
+    return entropy_from_counts(counts[np.argsort(keys, kind="stable")])
+
+
+def _tables_of(cost: np.ndarray, modes: tuple[int, ...], space: DesignSpace
+               ) -> tuple[list[np.ndarray], dict[int, int]]:
+    """Distinct per-region mode vectors over the actuator subsets, and subset mask → index."""
+    filled = np.where(np.isnan(cost), np.inf, cost)
+    col = {m: k for k, m in enumerate(modes)}
+    distinct: dict[bytes, int] = {}
+    vectors: list[np.ndarray] = []
+    which: dict[int, int] = {}
+    for a_mask in space.actuator_masks():
+        cols = [0] + [col[a] for a in space.actuators_of(a_mask)]
+        best = np.asarray(modes, dtype=np.int64)[cols][np.argmin(filled[:, cols], axis=1)]
+        key = best.tobytes()
+        if key not in distinct:
+            distinct[key] = len(vectors)
+            vectors.append(best)
+        which[a_mask] = distinct[key]
+    return vectors, which
+
+
+def project_sensor_set(inputs: SweepInputs, sensors: Sequence[Comparator]
+                       ) -> tuple[np.ndarray, list[np.ndarray], dict[int, int]]:
+    """Paper Alg. 2, one pass, onto ``sensors`` with every library actuator as a candidate.
+
+    Returns the region codes of D, the distinct per-region mode vectors over the space's
+    actuator subsets, and actuator mask → vector index.
+    """
+    scn = inputs.scenario
+    modes = candidate_modes(scn, inputs.space.actuators)
+    # the one-pass projection of project(): the same stratified starts and candidate costs
+    starts = stratified_starts(scn, sensors, scn.montecarlo.n_projection, scn.seeds.projection)
+    codes = np.asarray(region_map(scn, sensors).codes, dtype=np.int64)
+    cost, _ = projection_costs(scn, inputs.reference, sensors, modes, starts, codes)
+    vectors, which = _tables_of(cost, modes, inputs.space)
+    return codes, vectors, which
+
+
+def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
+                  vectors: Sequence[np.ndarray], starts: np.ndarray | None = None
+                  ) -> list[ScoredTable]:
+    """Closed-loop scores of region tables (one mode per code of ``codes``) over the
+    inputs' evaluation starts, in one compiled call."""
+    from ..sweep_kernels import score_tables
+
+    scn = inputs.scenario
+    sensors = tuple(sensors)
+    k = len(sensors)
+    n_nodes = len(codes)
+    node_of = np.full(1 << k, n_nodes, np.int64)
+    node_of[codes] = np.arange(n_nodes)
+    tables = np.zeros((len(vectors), 1 << k), np.int64)
+    for t, vec in enumerate(vectors):
+        tables[t, codes] = vec
+    starts = inputs.starts if starts is None else starts
+    gx, gy = scn.montecarlo.kl_grid
+    (x0, x1), (y0, y1) = scn.bounds
+    hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
+    cost, final, hist, trans, off_keys, off_counts, off_full = score_tables(
+        starts, sensor_pairs(sensors), tables, node_of, n_nodes,
+        np.ascontiguousarray(scn.source_xy), mode_actuators(scn), scn.steps, scn.dt,
+        scn.dynamics.eps, scn.dynamics.vmax, scn.goal_state, scn.Q, scn.P1, hbox, gx, gy)
+    goal = scn.goal_state[:2]
+    alpha = scn.montecarlo.kl_alpha
+    n = len(starts)
+    scored = []
+    for t, vec in enumerate(vectors):
+        table = {int(c): int(m) for c, m in zip(codes, vec, strict=True)}
+        if off_full[t]:  # more distinct off-region transitions than slots: the slow path
+            ev = evaluate(scn, RegionPolicy(sensors, table), reference=inputs.ideal,
+                          n=inputs.n_eval, seed=inputs.seed)
+            h = float(ev.entropy_nats)
+        else:
+            h = _entropy(codes, k, trans[t], off_keys[t], off_counts[t])
+        c = cost[t]
+        scored.append(ScoredTable(
+            table=table, entropy_nats=h,
+            kl_nats=kl_divergence(inputs.ideal.histogram, hist[t], alpha),
+            mean_cost=float(c.mean()),
+            mean_cost_se=float(c.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0,
+            mean_final_distance=float(np.hypot(*(final[t] - goal).T).mean())))
+    return scored
+
+
+def score_sensor_set(inputs: SweepInputs, sensors: Sequence[Comparator],
+                     starts: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, list[ScoredTable], dict[int, int]]:
+    """Project once onto ``sensors`` and score the table of every actuator subset.
+
+    Returns the region codes, the distinct scored tables and actuator mask → table index.
+    """
+    sensors = tuple(sensors)
+    codes, vectors, which = project_sensor_set(inputs, sensors)
+    return codes, score_vectors(inputs, sensors, codes, vectors, starts), which
+
+
+def rescore_chunk(inputs: SweepInputs, items: Sequence[tuple[int, Sequence[dict]]]
+                  ) -> list[list[ScoredTable]]:
+    """Score given tables ``(sensor mask, [code → mode, …])`` on the inputs' starts (the
+    front's re-scoring on a fresh seed)."""
+    starts = inputs.starts
+    out = []
+    for s_mask, tables in items:
+        sensors = inputs.space.sensors_of(s_mask)
+        codes = np.array(sorted(tables[0]), dtype=np.int64)
+        vectors = [np.array([t[int(c)] for c in codes], dtype=np.int64) for t in tables]
+        out.append(score_vectors(inputs, sensors, codes, vectors, starts))
+    return out
+
+
+def score_chunk(inputs: SweepInputs, sensor_masks: Sequence[int]) -> list[tuple]:
+    """Score every design of the given sensor sets: rows in :data:`ROW_FIELDS` order."""
+    import json
+
+    space = inputs.space
+    starts = inputs.starts
+    rows = []
+    for s_mask in sensor_masks:
+        sensors = space.sensors_of(s_mask)
+        codes, scored, which = score_sensor_set(inputs, sensors, starts)
+        names = ",".join(c.name for c in sensors)
+        texts = [json.dumps({str(c): m for c, m in s.table.items()}) for s in scored]
+        for a_mask, t in which.items():
+            s = scored[t]
+            acts = space.actuators_of(a_mask)
+            rows.append((space.design_id(s_mask, a_mask), names, ",".join(map(str, acts)),
+                         len(sensors), len(acts), len(codes), s.entropy_nats, s.kl_nats,
+                         s.mean_cost, s.mean_cost_se, s.mean_final_distance, texts[t]))
+    return rows

@@ -1,0 +1,167 @@
+"""Which designs exist: subsets of a sensor library × subsets of an actuator library.
+
+A design is a non-empty subset of the scenario's distinct comparators (one per
+equivalence class, in library order) and a non-empty subset of its actuators (σ0 is
+always available). Its id packs both subsets as bit masks over the two libraries,
+``id = sensor_mask << n_actuators | actuator_mask``, so ids are stable for a given pair
+of libraries and sort sensor set by sensor set (docs/explore.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+from ..scenario import Scenario
+from ..sensors import Comparator, SensorError, distinct_comparators, equivalence_classes
+
+__all__ = ["DesignSpace", "design_space", "parse_design"]
+
+
+def _popcount(mask: int) -> int:
+    return bin(mask).count("1")
+
+
+@dataclass(frozen=True)
+class DesignSpace:
+    """The sensor and actuator libraries a sweep draws from, and its size bounds."""
+
+    sensors: tuple[Comparator, ...]
+    actuators: tuple[int, ...]
+    max_sensors: int
+    max_actuators: int
+
+    @property
+    def sensor_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.sensors)
+
+    def sensor_masks(self) -> list[int]:
+        """Every admissible sensor subset as a mask, ascending."""
+        return [m for m in range(1, 1 << len(self.sensors))
+                if _popcount(m) <= self.max_sensors]
+
+    def actuator_masks(self) -> list[int]:
+        """Every admissible actuator subset as a mask, ascending."""
+        return [m for m in range(1, 1 << len(self.actuators))
+                if _popcount(m) <= self.max_actuators]
+
+    @property
+    def size(self) -> int:
+        return len(self.sensor_masks()) * len(self.actuator_masks())
+
+    def design_id(self, sensor_mask: int, actuator_mask: int) -> int:
+        return (sensor_mask << len(self.actuators)) | actuator_mask
+
+    def split_id(self, design_id: int) -> tuple[int, int]:
+        n = len(self.actuators)
+        return design_id >> n, design_id & ((1 << n) - 1)
+
+    def sensors_of(self, mask: int) -> tuple[Comparator, ...]:
+        return tuple(c for k, c in enumerate(self.sensors) if mask >> k & 1)
+
+    def actuators_of(self, mask: int) -> tuple[int, ...]:
+        return tuple(a for k, a in enumerate(self.actuators) if mask >> k & 1)
+
+    def label(self, design_id: int) -> str:
+        """``"1/2,1/5:1,2,4"``: the design's sensors and actuators, library order."""
+        s, a = self.split_id(design_id)
+        return (",".join(c.name for c in self.sensors_of(s)) + ":"
+                + ",".join(map(str, self.actuators_of(a))))
+
+    def chunks(self, size: int) -> Iterator[tuple[int, tuple[int, ...]]]:
+        """Sensor masks in fixed groups of ``size`` (the unit of work), numbered from 0."""
+        masks = self.sensor_masks()
+        for k in range(0, len(masks), size):
+            yield k // size, tuple(masks[k:k + size])
+
+    def identity(self) -> dict:
+        return {"sensors": list(self.sensor_names), "actuators": list(self.actuators),
+                "max_sensors": self.max_sensors, "max_actuators": self.max_actuators}
+
+
+def _sensor_library(scn: Scenario, spec: str | Sequence[str] | None) -> tuple[Comparator, ...]:
+    from ..sensors import parse_sensors
+
+    if spec is None:
+        return distinct_comparators(scn)
+    try:
+        chosen = parse_sensors(spec if isinstance(spec, str) else list(spec), scn)
+    except SensorError as err:
+        raise SensorError(f"--sensors: {err}") from None
+    if not chosen:
+        raise SensorError("--sensors: the sensor library is empty; give at least one comparator")
+    cls_of = {c: k for k, cls in enumerate(equivalence_classes(scn)) for c in cls}
+    seen: dict[int, Comparator] = {}
+    for c in chosen:
+        k = cls_of[c]
+        if k in seen:
+            raise SensorError(f"--sensors: {seen[k].name} and {c.name} split the workspace the "
+                              "same way; give one comparator of each class")
+        seen[k] = c
+    return tuple(sorted(chosen, key=lambda c: (c.i, c.j)))
+
+
+def _actuator_library(scn: Scenario, spec: str | Sequence[int] | None) -> tuple[int, ...]:
+    if spec is None:
+        return tuple(range(1, scn.n_sources + 1))
+    items = spec.split(",") if isinstance(spec, str) else list(spec)
+    out: set[int] = set()
+    for item in items:
+        text = str(item).strip()
+        if not text:
+            continue
+        try:
+            a = int(text)
+        except ValueError:
+            raise SensorError(f"--actuators: {text!r} is not an actuator number "
+                              f"(1..{scn.n_sources})") from None
+        if not 1 <= a <= scn.n_sources:
+            raise SensorError(f"--actuators: actuator {a} does not exist; this scenario has "
+                              f"1..{scn.n_sources} (σ0 is always available)")
+        out.add(a)
+    if not out:
+        raise SensorError("--actuators: the actuator library is empty; give at least one of "
+                          f"1..{scn.n_sources}")
+    return tuple(sorted(out))
+
+
+def design_space(scn: Scenario, sensors: str | Sequence[str] | None = None,
+                 actuators: str | Sequence[int] | None = None, *,
+                 max_sensors: int | None = None, max_actuators: int | None = None
+                 ) -> DesignSpace:
+    """The design space of ``scn``: validated libraries (default: all distinct comparators,
+    all actuators) and optional bounds on the number of sensors and actuators of a design."""
+    lib_s = _sensor_library(scn, sensors)
+    lib_a = _actuator_library(scn, actuators)
+    for name, value in (("--max-sensors", max_sensors), ("--max-actuators", max_actuators)):
+        if value is not None and value < 1:
+            raise SensorError(f"{name} must be at least 1; got {value}")
+    return DesignSpace(lib_s, lib_a,
+                       len(lib_s) if max_sensors is None else min(max_sensors, len(lib_s)),
+                       len(lib_a) if max_actuators is None else min(max_actuators, len(lib_a)))
+
+
+def parse_design(space: DesignSpace, text: str) -> int:
+    """The id of a design written ``"1/2,1/5:1,2,4"`` (sensors : actuators)."""
+    if text.count(":") != 1:
+        raise SensorError(f"--design must be SENSORS:ACTUATORS like '1/2,1/5:1,2,4'; got {text!r}")
+    s_text, a_text = (p.strip() for p in text.split(":"))
+    names = [s.strip() for s in s_text.split(",") if s.strip()]
+    acts = [a.strip() for a in a_text.split(",") if a.strip()]
+    if not names or not acts:
+        raise SensorError(f"--design needs at least one sensor and one actuator; got {text!r}")
+    index = {c.name: k for k, c in enumerate(space.sensors)}
+    s_mask = 0
+    for name in names:
+        if name not in index:
+            raise SensorError(f"--design: sensor {name!r} is not in the store's library "
+                              f"({', '.join(space.sensor_names)})")
+        s_mask |= 1 << index[name]
+    a_index = {a: k for k, a in enumerate(space.actuators)}
+    a_mask = 0
+    for a in acts:
+        if not a.isdigit() or int(a) not in a_index:
+            raise SensorError(f"--design: actuator {a!r} is not in the store's library "
+                              f"({', '.join(map(str, space.actuators))})")
+        a_mask |= 1 << a_index[int(a)]
+    return space.design_id(s_mask, a_mask)

@@ -1,0 +1,424 @@
+"""The exhaustive sweep: every design of a space scored into a store, then its front.
+
+:func:`explore` is ``cyberfree explore``: validate everything, open (or resume) the store,
+score the chunks not yet stored on the engine, rank the front, re-score its members on a
+fresh seed, build their hardware, and write ``front.json``, ``explorer.html`` and the
+front figure (docs/explore.md).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..metrics import evaluate, ideal_evaluation, ideal_reference
+from ..policies import FixedMode, RasterPolicy
+from ..scenario import Scenario
+from ..sensors import NAMED_DESIGNS, SensorError, parse_sensors
+from .build import build_chunk
+from .engine import engine, run_tasks
+from .front import OBJECTIVES, Front, locate, pareto_front, parse_objectives
+from .score import SweepInputs, rescore_chunk, score_chunk
+from .space import DesignSpace, design_space
+from .store import STORE_FILE, Store
+
+__all__ = ["ExploreResult", "explore", "front_of_store", "CHUNK_SENSOR_SETS", "FRESH_SEED_OFFSET"]
+
+#: sensor sets per unit of work: big enough to hide the engine's overhead, small enough to
+#: spread over workers and to lose little to a kill
+CHUNK_SENSOR_SETS = 8
+#: the front's re-scoring uses evaluation seed + this offset (fresh starts)
+FRESH_SEED_OFFSET = 1
+#: front tables per hardware task
+_BUILD_CHUNK = 8
+
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass(frozen=True, eq=False)
+class ExploreResult:
+    """What a sweep left in its directory, and the ``explore --json`` contract."""
+
+    out: Path
+    space: DesignSpace = field(repr=False)
+    designs: int
+    evaluated: int
+    front: Front = field(repr=False)
+    groups: list[dict] = field(repr=False)
+    named: dict = field(repr=False)
+    baselines: dict = field(repr=False)
+    seconds: float
+    files: dict = field(default_factory=dict)
+
+    @property
+    def hypervolume(self) -> float:
+        return self.front.hypervolume
+
+    def summary(self) -> dict:
+        return {"designs": self.designs, "evaluated": self.evaluated, "front": self.groups,
+                "hypervolume": self.hypervolume, "seconds": self.seconds}
+
+
+def _policy_hash(policy: RasterPolicy) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(policy.modes, dtype=np.int32).tobytes())
+    h.update(np.ascontiguousarray(policy.bounds, dtype=np.float64).tobytes())
+    h.update(str(policy.modes.shape).encode())
+    return h.hexdigest()[:16]
+
+
+def _identity(scn: Scenario, space: DesignSpace, reference: RasterPolicy) -> dict:
+    mc = scn.montecarlo
+    return {**{f"library_{k}": v for k, v in space.identity().items()},
+            "scenario_fingerprint": scn.fingerprint, "scenario": scn.name,
+            "reference_policy": _policy_hash(reference),
+            "seeds": {"eval": scn.seeds.eval, "projection": scn.seeds.projection},
+            "n_eval": mc.n_eval, "n_projection": mc.n_projection}
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("cyberfree")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _front_columns(objectives: Sequence[str]) -> list[str]:
+    return [OBJECTIVES[o][0] for o in objectives]
+
+
+def front_of_store(store: Store, objectives: Sequence[str]) -> tuple[Front, dict]:
+    """The exact front of every stored design over ``objectives``, and the store's columns."""
+    names = ["id", "sensors", "actuators", "n_sensors", "n_actuators", "regions",
+             "entropy_nats", "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance"]
+    cols = store.columns(names)
+    cols["n_sensors + n_actuators"] = cols["n_sensors"] + cols["n_actuators"]
+    values = np.column_stack([np.asarray(cols[c], dtype=float)
+                              for c in _front_columns(objectives)])
+    return pareto_front(cols["id"], values, cols["n_sensors + n_actuators"], objectives), cols
+
+
+def _named_designs(scn: Scenario, space: DesignSpace) -> dict[str, int | None]:
+    """Design id of the paper's low / medium / high with every library actuator (None when
+    the space cannot form it)."""
+    index = {c: k for k, c in enumerate(space.sensors)}
+    full_a = (1 << len(space.actuators)) - 1
+    out: dict[str, int | None] = {}
+    for name in NAMED_DESIGNS:
+        try:
+            sensors = parse_sensors(name, scn)
+        except SensorError:
+            out[name] = None
+            continue
+        if any(c not in index for c in sensors) or len(sensors) > space.max_sensors \
+                or len(space.actuators) > space.max_actuators:
+            out[name] = None
+            continue
+        out[name] = space.design_id(sum(1 << index[c] for c in sensors), full_a)
+    return out
+
+
+def _slug(label: str) -> str:
+    return label.replace("/", "v").replace(",", "-").replace(":", "_")
+
+
+def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | None = None,
+            actuators: str | Sequence[int] | None = None, max_sensors: int | None = None,
+            max_actuators: int | None = None, objectives: str | Sequence[str] | None = None,
+            workers: int | None = None, scheduler: str | None = None,
+            reference: RasterPolicy | None = None, hardware: bool = True,
+            page: bool = True, progress: Progress | None = None) -> ExploreResult:
+    """Score every design of ``scn``'s space into ``out/designs.sqlite`` and rank its front.
+
+    Paper Alg. 2 (one pass) of ``reference`` (default: Algorithm 1's final policy) onto
+    every sensor subset, each actuator subset's table scored on the same seeded starts;
+    Dask engine (``workers`` local processes, or ``scheduler``); resumable store; exact
+    front over ``objectives`` with hypervolume; front re-scored on a fresh seed and its
+    hardware built. Everything is validated before anything is written.
+    """
+    t0 = time.perf_counter()
+    space = design_space(scn, sensors, actuators, max_sensors=max_sensors,
+                         max_actuators=max_actuators)
+    objs = parse_objectives(objectives)
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SensorError(f"--out {out}: exists and is not a directory")
+    if reference is None:
+        from ..stages.sensors import default_reference
+
+        reference = default_reference(scn)
+    identity = _identity(scn, space, reference)
+    store = Store.open(out, identity)
+    try:
+        store.set_run({"version": _version(), "scenario_toml": scn.to_toml()})
+        _save_inputs(out, scn, reference)
+        ideal = ideal_reference(scn, "mpc")
+        inputs = SweepInputs(scn, space, reference, ideal, scn.montecarlo.n_eval,
+                             scn.seeds.eval)
+        finished = store.done_chunks()
+        chunks = [c for c in space.chunks(CHUNK_SENSOR_SETS) if c[0] not in finished]
+        done = store.count()
+        total = space.size
+        evaluated = 0
+        if progress:
+            progress("designs", done, total)
+        with _lazy_engine(workers, scheduler) as get_client:
+            if chunks:
+                def stored(item, rows):
+                    nonlocal done, evaluated
+                    store.add_chunk(item[0], rows)
+                    done += len(rows)
+                    evaluated += len(rows)
+                    if progress:
+                        progress("designs", done, total)
+
+                run_tasks(get_client(), _score_item, inputs, chunks, stored)
+            front, cols = front_of_store(store, objs)
+            _finish_front(store, front, cols, space, scn, inputs, get_client,
+                          hardware=hardware, out=out, progress=progress)
+        result = _report(store, scn, space, objs, front, cols, out, evaluated,
+                         time.perf_counter() - t0, page=page)
+    finally:
+        store.close()
+    return result
+
+
+def _score_item(inputs: SweepInputs, item: tuple[int, tuple[int, ...]]) -> list[tuple]:
+    return score_chunk(inputs, item[1])
+
+
+class _lazy_engine:
+    """Start the engine only when some work needs it (a finished store needs none)."""
+
+    def __init__(self, workers: int | None, scheduler: str | None):
+        self.workers, self.scheduler = workers, scheduler
+        self._cm = None
+        self._client = None
+
+    def __enter__(self):
+        if self.scheduler is not None:  # an unreachable scheduler is an error at once
+            self._get()
+        return self._get
+
+    def _get(self):
+        if self._client is None:
+            self._cm = engine(self.workers, self.scheduler)
+            self._client = self._cm.__enter__()
+        return self._client
+
+    def __exit__(self, *exc):
+        if self._cm is not None:
+            self._cm.__exit__(*exc)
+        return False
+
+
+def _save_inputs(out: Path, scn: Scenario, reference: RasterPolicy) -> None:
+    """The scenario and reference a store was made with, beside it (for ``export``)."""
+    from ..io import write_text
+
+    if not (out / "reference.npz").is_file():
+        reference.save(out / "reference.npz")
+    if not (out / "scenario.toml").is_file():
+        write_text(out / "scenario.toml", scn.to_toml())
+
+
+def _finish_front(store: Store, front: Front, cols: dict, space: DesignSpace, scn: Scenario,
+                  inputs: SweepInputs, get_client, *, hardware: bool, out: Path,
+                  progress: Progress | None) -> None:
+    """Mark the front; re-score its tables on a fresh seed and build their hardware, each
+    distinct (sensor set, table) once, skipping what an earlier run already stored."""
+    ids = cols["id"]
+    on_ids = ids[front.on_front]
+    store.set_columns({"on_front": [(1, int(i)) for i in on_ids]}, reset=["on_front"])
+    extra = store.columns(["id", "table_json", "fresh_mean_cost", "gates"],
+                          where="WHERE on_front = 1")
+    by_table: dict[tuple[int, str], list[int]] = {}
+    for i, text in zip(extra["id"], extra["table_json"], strict=True):
+        by_table.setdefault((space.split_id(int(i))[0], str(text)), []).append(int(i))
+    need_fresh = {key for key, members in by_table.items()
+                  if any(extra["fresh_mean_cost"][np.searchsorted(extra["id"], m)] is None
+                         for m in members)}
+    need_hw = {key for key, members in by_table.items() if hardware
+               and any(extra["gates"][np.searchsorted(extra["id"], m)] is None
+                       for m in members)}
+    if need_fresh:
+        fresh_seed = scn.seeds.eval + FRESH_SEED_OFFSET
+        fresh = SweepInputs(scn, space, inputs.reference,
+                            ideal_reference(scn, "mpc", seed=fresh_seed), inputs.n_eval,
+                            fresh_seed)
+        per_set: dict[int, list[str]] = {}
+        for s_mask, text in sorted(need_fresh):
+            per_set.setdefault(s_mask, []).append(text)
+        items = [(s, [{int(c): m for c, m in json.loads(t).items()} for t in texts])
+                 for s, texts in per_set.items()]
+        batches = [items[k:k + CHUNK_SENSOR_SETS] for k in range(0, len(items), CHUNK_SENSOR_SETS)]
+        updates: dict[str, list] = {"fresh_mean_cost": [], "fresh_kl_nats": [],
+                                    "fresh_entropy_nats": [], "fresh_mean_final_distance": []}
+        finished = 0
+
+        def rescored(batch, results):
+            nonlocal finished
+            for (s_mask, _), scored in zip(batch, results, strict=True):
+                for text, sc in zip(per_set[s_mask], scored, strict=True):
+                    for i in by_table[(s_mask, text)]:
+                        updates["fresh_mean_cost"].append((sc.mean_cost, i))
+                        updates["fresh_kl_nats"].append((sc.kl_nats, i))
+                        updates["fresh_entropy_nats"].append((sc.entropy_nats, i))
+                        updates["fresh_mean_final_distance"].append((sc.mean_final_distance, i))
+            finished += len(batch)
+            if progress:
+                progress("fresh seed", finished, len(items))
+
+        run_tasks(get_client(), _rescore_item, fresh, batches, rescored)
+        store.set_columns(updates)
+    if need_hw:
+        keys = sorted(need_hw)
+        items = [(s, {int(c): m for c, m in json.loads(t).items()}) for s, t in keys]
+        batches = [list(range(k, min(k + _BUILD_CHUNK, len(items))))
+                   for k in range(0, len(items), _BUILD_CHUNK)]
+        gates: list[tuple] = []
+        places: list[tuple] = []
+        built = 0
+
+        def stored_hw(batch, results):
+            nonlocal built
+            for k, res in zip(batch, results, strict=True):
+                members = by_table[keys[k]]
+                label = space.label(min(members, key=lambda i: (_parts(space, i), i)))
+                place = f"hardware/{_slug(label)}"
+                _write_hardware(out / place, label, res)
+                gates.extend((res["gates"], i) for i in members)
+                places.extend((place, i) for i in members)
+            built += len(batch)
+            if progress:
+                progress("hardware", built, len(items))
+
+        run_tasks(get_client(), _build_item, (inputs, items), batches, stored_hw)
+        store.set_columns({"gates": gates, "hardware": places})
+
+
+def _parts(space: DesignSpace, design_id: int) -> int:
+    s, a = space.split_id(design_id)
+    return bin(s).count("1") + bin(a).count("1")
+
+
+def _rescore_item(inputs: SweepInputs, batch):
+    return rescore_chunk(inputs, batch)
+
+
+def _build_item(shared, batch: list[int]):
+    inputs, items = shared
+    return build_chunk(inputs, [items[k] for k in batch])
+
+
+def _write_hardware(directory: Path, label: str, res: dict) -> None:
+    from ..io import write_json, write_text
+
+    if res.get("verilog"):
+        write_text(directory / "cell_logic.v", res["verilog"])
+        write_text(directory / "cell_logic_tb.v", res["testbench"])
+    write_json(directory / "hardware.json",
+               {"design": label, "gates": res["gates"], "testbench_passed": res["bench_passed"],
+                "logic": res["logic"], "literals": res["literals"], "terms": res["terms"]})
+
+
+def _report(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str], front: Front,
+            cols: dict, out: Path, evaluated: int, seconds: float, *, page: bool
+            ) -> ExploreResult:
+    """Front groups, named designs and baselines into front.json, the page and the figure."""
+    from ..io import write_json
+
+    ids = cols["id"]
+    extra = store.columns(["id", "gates", "hardware", "table_json", "fresh_mean_cost",
+                           "fresh_kl_nats", "fresh_entropy_nats", "fresh_mean_final_distance"],
+                          where="WHERE on_front = 1")
+    pos = {int(i): k for k, i in enumerate(extra["id"])}
+    front_rows = {}
+    for i, k in pos.items():
+        front_rows[i] = {
+            "table": {int(c): int(m) for c, m in json.loads(extra["table_json"][k]).items()},
+            "hardware": extra["hardware"][k],
+            "gates": None if extra["gates"][k] is None else int(extra["gates"][k]),
+            "fresh": {"mean_cost": _num(extra["fresh_mean_cost"][k]),
+                      "kl_nats": _num(extra["fresh_kl_nats"][k]),
+                      "entropy_nats": _num(extra["fresh_entropy_nats"][k]),
+                      "mean_final_distance": _num(extra["fresh_mean_final_distance"][k])}}
+    groups = []
+    for members in front.groups:
+        first = members[0]
+        rec = front_rows[int(ids[first])]
+        groups.append({
+            "scores": {o: _num(front.values[first, j]) for j, o in enumerate(objs)},
+            "metrics": _metrics(cols, first), "fresh": rec["fresh"], "gates": rec["gates"],
+            "hardware": rec["hardware"],
+            "designs": [space.label(int(ids[m])) for m in members]})
+    named = {}
+    index = {int(i): k for k, i in enumerate(ids)}
+    for name, did in _named_designs(scn, space).items():
+        if did is None or did not in index:
+            named[name] = None
+            continue
+        k = index[did]
+        named[name] = {"design": space.label(did), "metrics": _metrics(cols, k),
+                       **locate(front, front.values[k])}
+    baselines = _baselines(scn)
+    norm = {"objectives": list(objs), "ideal": front.ideal.tolist(),
+            "nadir": front.nadir.tolist(), "reference_point": [1.1] * len(objs)}
+    store.set_run({"front_normalisation": norm, "hypervolume": front.hypervolume,
+                   "objectives": list(objs), "front_groups": len(groups),
+                   "front_designs": int(front.on_front.sum())})
+    files = {"store": out / STORE_FILE}
+    files["front"] = write_json(out / "front.json", {
+        "objectives": list(objs), "designs": int(len(ids)),
+        "front_designs": int(front.on_front.sum()), "hypervolume": front.hypervolume,
+        "normalisation": norm, "fresh_seed": scn.seeds.eval + FRESH_SEED_OFFSET,
+        "named": named, "baselines": baselines, "groups": groups})
+    if page:
+        from ..figures.common import save_figure
+        from ..figures.explore import front_figure
+        from .page import write_page
+
+        fig = front_figure(cols, front, named, baselines)
+        for p in save_figure(fig, out / "front", formats=("png",)):
+            files[f"figure_{p.suffix[1:]}"] = p
+        files["page"] = write_page(out / "explorer.html", scn, space, cols, front, groups,
+                                   named, baselines, front_rows, store_dir=out)
+    return ExploreResult(out=out, space=space, designs=len(ids), evaluated=evaluated,
+                         front=front, groups=groups, named=named, baselines=baselines,
+                         seconds=seconds, files=files)
+
+
+def _num(v: Any) -> float | None:
+    return None if v is None else float(v)
+
+
+def _metrics(cols: dict, k: int) -> dict:
+    return {"sensors": str(cols["sensors"][k]), "actuators": str(cols["actuators"][k]),
+            "n_sensors": int(cols["n_sensors"][k]), "n_actuators": int(cols["n_actuators"][k]),
+            "regions": int(cols["regions"][k]),
+            "entropy_nats": float(cols["entropy_nats"][k]),
+            "kl_nats": float(cols["kl_nats"][k]), "mean_cost": float(cols["mean_cost"][k]),
+            "mean_cost_se": float(cols["mean_cost_se"][k]),
+            "mean_final_distance": float(cols["mean_final_distance"][k])}
+
+
+def _baselines(scn: Scenario) -> dict:
+    """σ0 and the discrete MPC on the same starts (the MPC has no FSM: no h)."""
+    zero = evaluate(scn, FixedMode(0), name="σ0", reference="mpc")
+    mpc = ideal_evaluation(scn, "mpc")
+    return {"sigma0": {"entropy_nats": 0.0, "kl_nats": zero.kl_nats,
+                       "mean_cost": zero.mean_cost,
+                       "mean_final_distance": zero.mean_final_distance,
+                       "n_sensors": 0, "n_actuators": 0, "regions": 1},
+            "mpc": {"entropy_nats": None, "kl_nats": 0.0, "mean_cost": mpc.mean_cost,
+                    "mean_final_distance": mpc.mean_final_distance,
+                    "n_sensors": None, "n_actuators": scn.n_sources, "regions": None}}

@@ -33,7 +33,8 @@ ABSENT = [
     (re.compile(r"\bSPEC\b"), "the reference specification is not in the repository"),
     (re.compile(r"\bARCHITECTURE\.md\b"), "ARCHITECTURE.md is not in the repository"),
     (re.compile(r"/work/shared\b"), "a path outside the repository"),
-    (re.compile(r"\bissue \d+", re.IGNORECASE), "the issue tracker is not in the repository"),
+    (re.compile(r"\bissue(?:'s)? \d+|\bthe issue's\b", re.IGNORECASE),
+     "the issue tracker is not in the repository"),
 ]
 #: one citation of the project's sections: "docs/method.md §5.2" and any "§n" joined to it
 #: by commas, "and" or dashes ("docs/method.md §8, §9", "§1-3")
@@ -181,6 +182,7 @@ def test_report_pages_references_resolve(quick_reproduction):
     ("paper Eq. 12", 1),
     ("Sec. VII-VIII", 0),
     ("as issue 5 asks", 1),
+    ("the issue's JSON shape", 1),
 ])
 def test_the_checker_finds_what_it_should(text, expected):
     assert len(problems(text, "t", method_sections())) == expected

@@ -138,7 +138,8 @@ class ActuationFirstResult:
         return all(it.positions is not None for it in self.iterates)
 
     def to_dict(self, detail: bool = False) -> dict:
-        """The issue's JSON shape; ``detail`` adds parameters and the rejected candidate."""
+        """The ``design actuation-first --json`` document; ``detail`` adds parameters and the
+        rejected candidate."""
         out: dict = {"iterations": [it.to_dict(detail) for it in self.iterates],
                      "stop_reason": self.stop_reason.value}
         if detail:

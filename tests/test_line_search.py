@@ -216,7 +216,7 @@ def test_chattering_is_more_complex_than_the_result(small, run):
 
 
 def test_quality_bar_on_the_paper_defaults(scn, cache):
-    """The issue's bar on the default run: J < 0.8 x null's, modest regions, KL well down."""
+    """The quality bar of the default run: J < 0.8 x null's, modest regions, KL well down."""
     res = actuation_first(scn)
     null, fin = res.iterates[0], res.final_iterate
     mpc = ideal_reference(scn, "mpc")

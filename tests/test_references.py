@@ -9,6 +9,7 @@ the pages of a quick reproduction.
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 from pathlib import Path
@@ -36,10 +37,10 @@ ABSENT = [
     (re.compile(r"\bissue(?:'s)? \d+|\bthe issue's\b", re.IGNORECASE),
      "the issue tracker is not in the repository"),
 ]
-#: one citation of the project's sections: "docs/method.md §5.2" and any "§n" joined to it
+#: one citation of a docs page's sections: "docs/method.md §5.2" and any "§n" joined to it
 #: by commas, "and" or dashes ("docs/method.md §8, §9", "§1-3")
 _NUM = r"\d+(?:\.\d+)*"
-METHOD_RUN = re.compile(rf"(?:docs/)?method\.md\s+§({_NUM}(?:\s*(?:,|and|-|–)\s*§?{_NUM})*)")
+PAGE_RUN = re.compile(rf"(?:docs/)?([\w-]+)\.md\s+§({_NUM}(?:\s*(?:,|and|-|–)\s*§?{_NUM})*)")
 SECTION = re.compile(rf"§\s*({_NUM})")
 MD_PATH = re.compile(r"(?<![\w./-])([\w./-]+\.md)\b")
 #: what the paper has: Eq. 1-9, Alg. 1-2, Fig. 1-14, Sec. I-IX
@@ -49,36 +50,39 @@ ROMAN = {"I": 1, "II": 2, "III": 3, "IV": 4, "V": 5, "VI": 6, "VII": 7, "VIII": 
 PAPER_SEC = re.compile(r"\bSec\.\s*([IVX]+)\b")
 
 
-def method_sections() -> set[str]:
-    """The numbers of docs/method.md's headings ("## 5. Metrics", "### 5.2 K-L ...")."""
-    heads = re.findall(r"^#{2,6}\s+(\d+(?:\.\d+)*)\.?\s", METHOD.read_text(), re.MULTILINE)
-    return set(heads)
+@functools.cache
+def sections(page: str) -> frozenset[str]:
+    """The numbers of the headings of docs/``page``.md ("## 5. Metrics", "### 5.2 K-L ...")."""
+    path = ROOT / "docs" / f"{page}.md"
+    text = path.read_text(encoding="utf-8") if path.is_file() else ""
+    return frozenset(re.findall(r"^#{2,6}\s+(\d+(?:\.\d+)*)\.?\s", text, re.MULTILINE))
 
 
 def _numbers(run: str) -> list[str]:
     return re.findall(_NUM, run)
 
 
-def problems(text: str, where: str, sections: set[str], own_page: bool = False) -> list[str]:
-    """Every unresolvable reference in ``text``, as 'where: what'."""
+def problems(text: str, where: str, own_page: str | None = None) -> list[str]:
+    """Every unresolvable reference in ``text``, as 'where: what'; ``own_page`` is the docs
+    page (``"method"``) the text is, whose bare "§n" refer to itself."""
     out: list[str] = []
     for pattern, why in ABSENT:
         for m in pattern.finditer(text):
             out.append(f"{where}: {m.group(0)!r}: {why}")
     covered: set[int] = set()
-    for m in METHOD_RUN.finditer(text):
+    for m in PAGE_RUN.finditer(text):
         covered.update(range(m.start(), m.end()))
-        for num in _numbers(m.group(1)):
-            if num not in sections:
-                out.append(f"{where}: docs/method.md §{num} does not exist")
+        for num in _numbers(m.group(2)):
+            if num not in sections(m.group(1)):
+                out.append(f"{where}: docs/{m.group(1)}.md §{num} does not exist")
     for m in SECTION.finditer(text):
         if m.start() in covered:
             continue
-        if not own_page:
+        if own_page is None:
             out.append(f"{where}: {m.group(0)!r} does not say which document "
                        "(write 'docs/method.md §n', or Sec./Eq./Alg./Fig. for the paper)")
-        elif m.group(1) not in sections:
-            out.append(f"{where}: §{m.group(1)} does not exist in docs/method.md")
+        elif m.group(1) not in sections(own_page):
+            out.append(f"{where}: §{m.group(1)} does not exist in docs/{own_page}.md")
     for m in PAPER_NUM.finditer(text):
         kind, nums = m.group(1), [m.group(2), *re.findall(r"\d+", m.group(3))]
         for num in nums:
@@ -138,6 +142,7 @@ def help_texts() -> dict[str, str]:
 
 
 def test_method_sections_are_numbered_and_unique():
+    """Every section of docs/method.md can be cited: it has a number, and only it has it."""
     heads = re.findall(r"^#{2,3}\s+(\S+)", METHOD.read_text(), re.MULTILINE)
     assert heads and all(re.fullmatch(r"\d+(\.\d+)*\.?", h) for h in heads), heads
     nums = [h.rstrip(".") for h in heads]
@@ -146,29 +151,27 @@ def test_method_sections_are_numbered_and_unique():
 
 @pytest.mark.parametrize("path", repository_texts(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_repository_text_references_resolve(path):
-    sections = method_sections()
     text = _text_of(path)
     where = str(path.relative_to(ROOT))
-    found = problems(text, where, sections, own_page=path == METHOD)
+    docs_page = path.parent == ROOT / "docs" and path.suffix == ".md"
+    found = problems(text, where, own_page=path.stem if docs_page else None)
     found += _path_problems(text, where, path.parent)
     assert not found, "\n".join(found)
 
 
 def test_every_help_text_references_resolve():
-    sections = method_sections()
     texts = help_texts()
     assert {"cyberfree", "cyberfree evaluate", "cyberfree design"} <= set(texts)
-    found = [p for cmd, text in texts.items() for p in problems(text, cmd, sections)]
+    found = [p for cmd, text in texts.items() for p in problems(text, cmd)]
     assert not found, "\n".join(found)
 
 
 def test_report_pages_references_resolve(quick_reproduction):
-    sections = method_sections()
     out = quick_reproduction.report.parent
     found = []
     for name in ("report.md", "report.html"):
         text = re.sub(r"data:[^\"')\s]+", "", (out / name).read_text(encoding="utf-8"))
-        found += problems(text, name, sections)
+        found += problems(text, name)
     assert not found, "\n".join(found)
 
 
@@ -183,6 +186,7 @@ def test_report_pages_references_resolve(quick_reproduction):
     ("Sec. VII-VIII", 0),
     ("as issue 5 asks", 1),
     ("the issue's JSON shape", 1),
+    ("(docs/nowhere.md §1)", 1),
 ])
 def test_the_checker_finds_what_it_should(text, expected):
-    assert len(problems(text, "t", method_sections())) == expected
+    assert len(problems(text, "t")) == expected

@@ -39,6 +39,13 @@ def _sign(v):
 
 
 @njit(cache=True, inline="always")
+def _fsign(v):
+    """:func:`_sign` as a float: the same -1.0, 0.0 or 1.0, from two compare-and-masks, with
+    no integer round trip (which costs the vectorised loop two packs and a convert)."""
+    return (1.0 if v > 0.0 else 0.0) - (1.0 if v < 0.0 else 0.0)
+
+
+@njit(cache=True, inline="always")
 def _code(x, y, sens, src, eps2):
     """Sensor code at (x, y): bit k is 1 when comparator k's i is nearer (docs/method.md §7.1)."""
     code = 0
@@ -93,6 +100,22 @@ def _quad(M, e0, e1, e2, e3):
             + e1 * (M[1, 0] * e0 + M[1, 1] * e1 + M[1, 2] * e2 + M[1, 3] * e3)
             + e2 * (M[2, 0] * e0 + M[2, 1] * e1 + M[2, 2] * e2 + M[2, 3] * e3)
             + e3 * (M[3, 0] * e0 + M[3, 1] * e1 + M[3, 2] * e2 + M[3, 3] * e3))
+
+
+@njit(cache=True, inline="always")
+def _quad_diag(q0, q1, q2, q3, e0, e1, e2, e3):
+    """:func:`_quad` of a diagonal matrix: the same products in the same order, without the
+    12 that multiply a zero (for finite e they add only zeros, so the sum is bit-identical)."""
+    return e0 * (q0 * e0) + e1 * (q1 * e1) + e2 * (q2 * e2) + e3 * (q3 * e3)
+
+
+@njit(cache=True)
+def _is_diagonal(M):
+    for i in range(M.shape[0]):
+        for j in range(M.shape[1]):
+            if i != j and M[i, j] != 0.0:
+                return False
+    return True
 
 
 @njit(cache=True, inline="always")
@@ -357,13 +380,92 @@ def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, s
             dx = tx[lane] - x
             dy = ty[lane] - y
             inv = tw[lane] / max(dx * dx + dy * dy, eps2)
-            x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _sign(dx), inv * _sign(dy),
-                                 dt, vmax)
+            x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _fsign(dx),
+                                 inv * _fsign(dy), dt, vmax)
             xs[lane] = x
             ys[lane] = y
             vxs[lane] = vx
             vys[lane] = vy
             Js[lane] += dt * _quad(Q, x - g0, y - g1, vx - g2, vy - g3)
+
+
+@njit(cache=True)
+def _raster_cells(raster, acts):
+    """The raster's actuator rows per cell, flattened (cell ``i·ny + j``): one gather per
+    lane and coordinate instead of two (cell → actuator → row)."""
+    nx = raster.shape[0]
+    ny = raster.shape[1]
+    cx = np.empty(nx * ny)
+    cy = np.empty(nx * ny)
+    cw = np.empty(nx * ny)
+    for i in range(nx):
+        for j in range(ny):
+            a = raster[i, j]
+            cx[i * ny + j] = acts[a, 0]
+            cy[i * ny + j] = acts[a, 1]
+            cw[i * ny + j] = acts[a, 2]
+    return cx, cy, cw
+
+
+@njit(cache=True, inline="always")
+def _raster_cell_index(xs, ys, cell, ny, rbox, nxm1, nym1):
+    """Flat raster cell of every lane, as :func:`_lookup` clamps it, in one vector loop
+    (int32: AVX2 converts doubles to int32 four at a time, but not to int64)."""
+    for lane in range(BLOCK):
+        fx = min(max((xs[lane] - rbox[0]) * rbox[2], 0.0), nxm1)
+        fy = min(max((ys[lane] - rbox[1]) * rbox[3], 0.0), nym1)
+        cell[lane] = np.int32(fx) * ny + np.int32(fy)
+
+
+@njit(cache=True, inline="always")
+def _lane_step(x, y, vx, vy, tx, ty, tw, dt, vmax, eps2):
+    """One step of one lane towards actuator row (tx, ty, tw): the arithmetic of
+    :func:`_accel` then :func:`_step`. σ0 (w = 0) gives ±0 acceleration: no branch."""
+    dx = tx - x
+    dy = ty - y
+    inv = tw / max(dx * dx + dy * dy, eps2)
+    return _step(x, y, vx, vy, inv * _fsign(dx), inv * _fsign(dy), dt, vmax)
+
+
+@njit(cache=True, inline="always")
+def _raster_block(xs, ys, vxs, vys, Js, steps, cx, cy, cw, ny, rbox, nxm1, nym1, fpar, goal,
+                  Q, diag, cell):
+    """Advance one full block of lanes for ``steps`` steps under a raster policy.
+
+    Per step, two loops the compiler vectorises (4 lanes per AVX2 instruction): the cells
+    of all lanes, then gather and arithmetic together. The state stays in the block's
+    L1-resident arrays. ``diag`` (a diagonal Q) selects a loop whose stage cost skips
+    the products by zero, once per block rather than per step.
+    """
+    dt = fpar[F_DT]
+    vmax = fpar[F_VMAX]
+    eps2 = fpar[F_EPS] ** 2
+    g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
+    q0, q1, q2, q3 = Q[0, 0], Q[1, 1], Q[2, 2], Q[3, 3]
+    if diag:
+        for _ in range(steps):
+            _raster_cell_index(xs, ys, cell, ny, rbox, nxm1, nym1)
+            for lane in range(BLOCK):
+                c = np.uint32(cell[lane])  # unsigned: no negative-index wraparound code
+                x, y, vx, vy = _lane_step(xs[lane], ys[lane], vxs[lane], vys[lane], cx[c],
+                                          cy[c], cw[c], dt, vmax, eps2)
+                xs[lane] = x
+                ys[lane] = y
+                vxs[lane] = vx
+                vys[lane] = vy
+                Js[lane] += dt * _quad_diag(q0, q1, q2, q3, x - g0, y - g1, vx - g2, vy - g3)
+    else:
+        for _ in range(steps):
+            _raster_cell_index(xs, ys, cell, ny, rbox, nxm1, nym1)
+            for lane in range(BLOCK):
+                c = np.uint32(cell[lane])
+                x, y, vx, vy = _lane_step(xs[lane], ys[lane], vxs[lane], vys[lane], cx[c],
+                                          cy[c], cw[c], dt, vmax, eps2)
+                xs[lane] = x
+                ys[lane] = y
+                vxs[lane] = vx
+                vys[lane] = vy
+                Js[lane] += dt * _quad(Q, x - g0, y - g1, vx - g2, vy - g3)
 
 
 @njit(cache=True, inline="always")
@@ -401,6 +503,50 @@ def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, ra
                 ax, ay = _accel(x, y, acts, acc[lane], eps2)
                 xs[lane], ys[lane], vxs[lane], vys[lane] = _step(x, y, vxs[lane], vys[lane],
                                                                  ax, ay, dt, vmax)
+
+
+@njit(cache=True, parallel=True)
+def _rollout_raster(starts, steps, fpar, raster, rbox, acts, goal, Q, P1):
+    """:func:`rollout`'s common case, fixed horizon under a raster with nothing recorded:
+    the same numbers through :func:`_raster_block` (same chunks, blocks and padding)."""
+    n = starts.shape[0]
+    cx, cy, cw = _raster_cells(raster, acts)
+    diag = _is_diagonal(Q)  # chosen once per call
+    ny = np.int32(raster.shape[1])
+    nxm1 = raster.shape[0] - 1.0
+    nym1 = raster.shape[1] - 1.0
+    cost = np.empty(n)
+    final = np.empty((n, 4))
+    taken = np.full(n, steps, np.int64)
+    nblocks = (n + BLOCK - 1) // BLOCK
+    for c in prange(N_CHUNKS):
+        xs = np.empty(BLOCK)
+        ys = np.empty(BLOCK)
+        vxs = np.empty(BLOCK)
+        vys = np.empty(BLOCK)
+        Js = np.empty(BLOCK)
+        cell = np.empty(BLOCK, np.int32)
+        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):
+            i0 = b * BLOCK
+            m = min(BLOCK, n - i0)
+            for lane in range(BLOCK):  # lanes past m copy the first start; dropped below
+                s = i0 + lane if lane < m else i0
+                xs[lane] = starts[s, 0]
+                ys[lane] = starts[s, 1]
+                vxs[lane] = starts[s, 2]
+                vys[lane] = starts[s, 3]
+                Js[lane] = 0.0
+            _raster_block(xs, ys, vxs, vys, Js, steps, cx, cy, cw, ny, rbox, nxm1, nym1, fpar,
+                          goal, Q, diag, cell)
+            for lane in range(m):
+                i = i0 + lane
+                final[i, 0] = xs[lane]
+                final[i, 1] = ys[lane]
+                final[i, 2] = vxs[lane]
+                final[i, 3] = vys[lane]
+                cost[i] = Js[lane] + _quad(P1, xs[lane] - goal[0], ys[lane] - goal[1],
+                                           vxs[lane] - goal[2], vys[lane] - goal[3])
+    return cost, final, taken
 
 
 @njit(cache=True, parallel=True)
@@ -443,6 +589,8 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, oinside, 
                    and nhold == 0)
     fast = lookup_only and not goalmode
     fast_goal = lookup_only and goalmode
+    if fast and ipar[I_BASE] == BASE_RASTER and not per_traj:
+        return _rollout_raster(starts, steps, fpar, raster, rbox, acts, goal, Q, P1)
     for c in prange(N_CHUNKS):
         b_lo = (c * nblocks) // N_CHUNKS
         b_hi = ((c + 1) * nblocks) // N_CHUNKS

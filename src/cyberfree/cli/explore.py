@@ -32,15 +32,18 @@ class _Bar:
         self.first: dict[str, tuple[float, int]] = {}
 
     def __enter__(self):
-        self.progress.__enter__()
         return self
 
     def __exit__(self, *exc):
-        return self.progress.__exit__(*exc)
+        if self.tasks:  # started by the first report: a refused input prints no bar
+            self.progress.__exit__(*exc)
+        return False
 
     def __call__(self, what: str, done: int, total: int) -> None:
         import time
 
+        if not self.tasks:
+            self.progress.__enter__()
         if what not in self.tasks:
             self.tasks[what] = self.progress.add_task(what, total=total, completed=done,
                                                       rate="")

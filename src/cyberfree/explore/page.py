@@ -120,13 +120,12 @@ def write_page(path: Path, scn: Scenario, space: DesignSpace, cols: Mapping[str,
         details[lab] = {"picture": key, "logic": _logic_html(store_dir, rec["hardware"]),
                         "hardware": rec["hardware"] or "not built", "gates": rec["gates"],
                         "fresh": rec["fresh"], "group_size": len(group["designs"])}
+    present = {n: r for n, r in named.items() if r is not None}
     named_src = ColumnDataSource({
-        **{o: [_baseline_value(r["metrics"], o) if r else None for r in named.values()]
-           for o in objs},
-        "x": [r["metrics"][OBJECTIVES[x0][0]] if r else None for r in named.values()],
-        "y": [r["metrics"][OBJECTIVES[y0][0]] if r else None for r in named.values()],
-        "label": [f"paper: {n}" + (f" ({r['design']})" if r else " (not in this space)")
-                  for n, r in named.items()]})
+        **{o: [_baseline_value(r["metrics"], o) for r in present.values()] for o in objs},
+        "x": [_baseline_value(r["metrics"], x0) for r in present.values()],
+        "y": [_baseline_value(r["metrics"], y0) for r in present.values()],
+        "label": [f"paper: {n} ({r['design']})" for n, r in present.items()]})
     base_vals = {name: {o: _baseline_value(rec, o) for o in objs}
                  for name, rec in baselines.items()}
 

@@ -157,39 +157,48 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
 
         reference = default_reference(scn)
     identity = _identity(scn, space, reference)
-    store = Store.open(out, identity)
-    try:
-        store.set_run({"version": _version(), "scenario_toml": scn.to_toml()})
-        _save_inputs(out, scn, reference)
-        ideal = ideal_reference(scn, "mpc")
-        inputs = SweepInputs(scn, space, reference, ideal, scn.montecarlo.n_eval,
-                             scn.seeds.eval)
-        finished = store.done_chunks()
-        chunks = [c for c in space.chunks(CHUNK_SENSOR_SETS) if c[0] not in finished]
-        done = store.count()
-        total = space.size
-        evaluated = 0
+    if workers is not None and workers < 1:
+        raise SensorError(f"--workers must be at least 1; got {workers}")
+    # a given scheduler is reached before the store is touched; a local cluster starts
+    # only when there is work for it
+    with _lazy_engine(workers, scheduler) as get_client:
+        store = Store.open(out, identity)
+        try:
+            result = _sweep(store, scn, space, objs, reference, out, get_client,
+                            hardware=hardware, page=page, progress=progress, t0=t0)
+        finally:
+            store.close()
+    return result
+
+
+def _sweep(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
+           reference: RasterPolicy, out: Path, get_client, *, hardware: bool, page: bool,
+           progress: Progress | None, t0: float) -> ExploreResult:
+    store.set_run({"version": _version(), "scenario_toml": scn.to_toml()})
+    _save_inputs(out, scn, reference)
+    inputs = SweepInputs(scn, space, reference, ideal_reference(scn, "mpc"),
+                         scn.montecarlo.n_eval, scn.seeds.eval)
+    finished = store.done_chunks()
+    chunks = [c for c in space.chunks(CHUNK_SENSOR_SETS) if c[0] not in finished]
+    done, total, evaluated = store.count(), space.size, 0
+    if progress:
+        progress("designs", done, total)
+
+    def stored(item, rows):
+        nonlocal done, evaluated
+        store.add_chunk(item[0], rows)
+        done += len(rows)
+        evaluated += len(rows)
         if progress:
             progress("designs", done, total)
-        with _lazy_engine(workers, scheduler) as get_client:
-            if chunks:
-                def stored(item, rows):
-                    nonlocal done, evaluated
-                    store.add_chunk(item[0], rows)
-                    done += len(rows)
-                    evaluated += len(rows)
-                    if progress:
-                        progress("designs", done, total)
 
-                run_tasks(get_client(), _score_item, inputs, chunks, stored)
-            front, cols = front_of_store(store, objs)
-            _finish_front(store, front, cols, space, scn, inputs, get_client,
-                          hardware=hardware, out=out, progress=progress)
-        result = _report(store, scn, space, objs, front, cols, out, evaluated,
-                         time.perf_counter() - t0, page=page)
-    finally:
-        store.close()
-    return result
+    if chunks:
+        run_tasks(get_client(), _score_item, inputs, chunks, stored)
+    front, cols = front_of_store(store, objs)
+    _finish_front(store, front, cols, space, scn, inputs, get_client, hardware=hardware,
+                  out=out, progress=progress)
+    return _report(store, scn, space, objs, front, cols, out, evaluated,
+                   time.perf_counter() - t0, page=page)
 
 
 def _score_item(inputs: SweepInputs, item: tuple[int, tuple[int, ...]]) -> list[tuple]:

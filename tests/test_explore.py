@@ -1,0 +1,251 @@
+"""``cyberfree explore`` / ``export`` end to end on small spaces: the store, resume after a
+kill, the same results for any worker count and on a cluster, the front, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from cyberfree import paper_scenario
+from cyberfree.cli import main
+from cyberfree.explore import explore
+from cyberfree.stages.sensors import default_reference
+
+SMALL = {"montecarlo": {"n_eval": 200, "n_projection": 30}}
+LIBRARY = dict(sensors="1/2,1/5,2/3", actuators="1,4")  # 7 x 3 = 21 designs
+
+
+@pytest.fixture(scope="module")
+def small():
+    return paper_scenario().with_changes(**SMALL)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory, small):
+    """A small scenario file and the paper's Algorithm 1 policy, for command-line runs."""
+    root = tmp_path_factory.mktemp("explore-inputs")
+    (root / "small.toml").write_text(small.to_toml())
+    default_reference(paper_scenario()).save(root / "policy.npz")
+    return root
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory, small):
+    out = tmp_path_factory.mktemp("sweep") / "store"
+    return explore(small, out, workers=1, reference=default_reference(paper_scenario()),
+                   **LIBRARY)
+
+
+def rows(directory: Path) -> list[tuple]:
+    with sqlite3.connect(directory / "designs.sqlite") as conn:
+        return conn.execute(
+            "SELECT id, sensors, actuators, n_sensors, n_actuators, regions, entropy_nats, "
+            "kl_nats, mean_cost, mean_cost_se, mean_final_distance, table_json FROM designs "
+            "ORDER BY id").fetchall()
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def test_store_holds_every_design_with_the_documented_columns(swept):
+    assert swept.designs == swept.evaluated == 21
+    with sqlite3.connect(swept.out / "designs.sqlite") as conn:
+        cols = {r[1]: r[2] for r in conn.execute("PRAGMA table_info(designs)")}
+        run_keys = {r[0] for r in conn.execute("SELECT key FROM run")}
+        labels = {(s, a) for s, a in conn.execute("SELECT sensors, actuators FROM designs")}
+    for name, kind in {"sensors": "TEXT", "actuators": "TEXT", "n_sensors": "INTEGER",
+                       "n_actuators": "INTEGER", "regions": "INTEGER", "entropy_nats": "REAL",
+                       "kl_nats": "REAL", "mean_cost": "REAL", "mean_cost_se": "REAL",
+                       "mean_final_distance": "REAL", "on_front": "INTEGER",
+                       "gates": "INTEGER"}.items():
+        assert cols[name] == kind, name
+    assert {"scenario_fingerprint", "library_sensors", "library_actuators", "reference_policy",
+            "seeds", "version", "hypervolume", "front_normalisation"} <= run_keys
+    assert ("1/2,1/5", "1,4") in labels and ("1/2,1/5,2/3", "1") in labels
+    assert len(labels) == 21
+
+
+def test_front_is_exact_and_grouped(swept):
+    values = np.array([[r[6], r[7], r[8]] for r in rows(swept.out)])
+    with sqlite3.connect(swept.out / "designs.sqlite") as conn:
+        on = np.array([r[0] for r in conn.execute("SELECT on_front FROM designs ORDER BY id")])
+        gates = [r[0] for r in conn.execute("SELECT gates FROM designs WHERE on_front = 1")]
+    brute = np.array([not any(np.all(o <= v) and np.any(o < v) for o in values)
+                      for v in values])
+    assert np.array_equal(on.astype(bool), brute)
+    assert all(g is not None for g in gates)  # hardware built for every front member
+    doc = json.loads((swept.out / "front.json").read_text())
+    assert sum(len(g["designs"]) for g in doc["groups"]) == int(on.sum())
+    for g in doc["groups"]:
+        parts = [len(d.split(":")[0].split(",")) + len(d.split(":")[1].split(","))
+                 for d in g["designs"]]
+        assert parts == sorted(parts)
+        assert g["fresh"]["mean_cost"] is not None and g["fresh"]["mean_cost"] != \
+            g["metrics"]["mean_cost"]
+    assert 0 < doc["hypervolume"] <= 1.1 ** 3
+    assert doc["named"]["low"]["design"] == "1/2,1/5:1,4" and doc["named"]["medium"] is None
+
+
+def test_same_results_for_two_workers_and_resume_is_free(swept, small, tmp_path):
+    out = tmp_path / "two"
+    again = explore(small, out, workers=2, reference=default_reference(paper_scenario()),
+                    **LIBRARY)
+    assert rows(out) == rows(swept.out)
+    assert again.hypervolume == swept.hypervolume
+    resumed = explore(small, out, workers=2, reference=default_reference(paper_scenario()),
+                      **LIBRARY)
+    assert resumed.evaluated == 0 and rows(out) == rows(swept.out)
+
+
+def test_other_objectives_recompute_the_front_without_rescoring(swept, files):
+    res = run("explore", "--out", swept.out, "--scenario", files / "small.toml",
+              "--reference", files / "policy.npz", "--sensors", LIBRARY["sensors"],
+              "--actuators", LIBRARY["actuators"], "--objectives", "cost,parts", "--json")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    assert data["evaluated"] == 0 and data["designs"] == 21
+    assert set(data) == {"designs", "evaluated", "front", "hypervolume", "seconds"}
+    assert all(set(g["scores"]) == {"cost", "parts"} for g in data["front"])
+
+
+def test_a_different_sweep_in_the_same_dir_is_refused_untouched(swept, files):
+    before = (swept.out / "designs.sqlite").stat().st_mtime_ns, rows(swept.out)
+    res = run("explore", "--out", swept.out, "--scenario", files / "small.toml",
+              "--reference", files / "policy.npz", "--sensors", "1/2,1/5",
+              "--actuators", LIBRARY["actuators"])
+    assert res.exit_code == 2
+    assert "library_sensors" in res.output and res.output.count("\n") == 1
+    assert ((swept.out / "designs.sqlite").stat().st_mtime_ns, rows(swept.out)) == before
+
+
+def test_export_writes_the_hardware_of_a_stored_design(swept, tmp_path):
+    res = run("export", swept.out, "--design", "1/2,2/3:4", "--out", tmp_path / "hw", "--json")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    assert data["design"] == "1/2,2/3:4" and data["sensors"] == ["1/2", "2/3"]
+    for name in ("design.json", "cell_logic.v", "cell_logic_tb.v", "circuit.svg"):
+        assert (tmp_path / "hw" / name).is_file()
+    bad = run("export", swept.out, "--design", "1/2,3/6:4", "--out", tmp_path / "no")
+    assert bad.exit_code == 2 and "3/6" in bad.output and not (tmp_path / "no").exists()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--sensors", "1/2,9/9"], "--sensors"),
+    (["--sensors", "1/2,3/4"], "same way"),
+    (["--sensors", ","], "empty"),
+    (["--actuators", "1,7"], "--actuators"),
+    (["--actuators", ""], "empty"),
+    (["--objectives", "entropy,speed"], "--objectives"),
+    (["--objectives", "kl"], "at least two"),
+    (["--max-sensors", "0"], "--max-sensors"),
+    (["--workers", "0"], "--workers"),
+])
+def test_bad_input_is_one_line_and_writes_nothing(files, tmp_path, args, words):
+    out = tmp_path / "never"
+    res = run("explore", "--out", out, "--scenario", files / "small.toml",
+              "--reference", files / "policy.npz", *args)
+    assert res.exit_code == 2, res.output
+    assert words in res.output and res.output.count("\n") == 1
+    assert not out.exists()
+
+
+def test_a_dir_that_is_a_file_or_not_a_store_is_refused(files, tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    for out in (f, other):
+        res = run("explore", "--out", out, "--scenario", files / "small.toml",
+                  "--reference", files / "policy.npz", *_library_args())
+        assert res.exit_code == 2 and res.output.count("\n") == 1
+    assert f.read_text() == "x" and [p.name for p in other.iterdir()] == ["notes.txt"]
+
+
+def test_unreachable_scheduler_fails_within_seconds(files, tmp_path):
+    t0 = time.perf_counter()
+    res = run("explore", "--out", tmp_path / "s", "--scenario", files / "small.toml",
+              "--reference", files / "policy.npz", "--scheduler", "tcp://127.0.0.1:9",
+              *_library_args())
+    assert res.exit_code == 2 and "--scheduler" in res.output
+    assert time.perf_counter() - t0 < 30
+    assert not (tmp_path / "s").exists()
+
+
+def _library_args():
+    return ["--sensors", LIBRARY["sensors"], "--actuators", LIBRARY["actuators"]]
+
+
+def _cli(*args, **kw):
+    return subprocess.Popen([str(Path(sys.executable).parent / "cyberfree"), *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+
+
+def test_kill_9_then_resume_equals_an_uninterrupted_run(files, tmp_path):
+    """15 sensor sets = 2 chunks; kill the whole process group after the first is stored."""
+    sensors = "1/2,1/3,1/5,2/3"
+    ref = tmp_path / "full"
+    args = ["--scenario", files / "small.toml", "--reference", files / "policy.npz",
+            "--sensors", sensors, "--actuators", "1,4", "--workers", "1"]
+    assert _cli("explore", "--out", ref, *args).wait(timeout=600) == 0
+    out = tmp_path / "killed"
+    proc = _cli("explore", "--out", out, *args, start_new_session=True)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        try:
+            with sqlite3.connect(out / "designs.sqlite") as conn:
+                if conn.execute("SELECT COUNT(*) FROM chunks").fetchone()[0] >= 1:
+                    break
+        except sqlite3.Error:
+            pass
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    with sqlite3.connect(out / "designs.sqlite") as conn:
+        (n_rows,) = conn.execute("SELECT COUNT(*) FROM designs").fetchone()
+        (marked,) = conn.execute("SELECT COALESCE(SUM(designs), 0) FROM chunks").fetchone()
+    assert n_rows == marked  # only whole chunks
+    assert _cli("explore", "--out", out, *args).wait(timeout=600) == 0
+    assert rows(out) == rows(ref)
+
+
+def test_a_scheduler_and_workers_started_here_give_the_same_store(swept, files, tmp_path):
+    sched_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+    py = [sys.executable, "-m"]
+    procs = [subprocess.Popen([*py, "distributed.cli.dask_scheduler", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(sched_file)],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.time() + 60
+        while not sched_file.exists() and time.time() < deadline:
+            time.sleep(0.2)
+        procs.append(subprocess.Popen(
+            [*py, "distributed.cli.dask_worker", "--scheduler-file", str(sched_file),
+             "--nthreads", "1", "--nworkers", "2", "--no-dashboard"],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        out = tmp_path / "cluster"
+        res = run("explore", "--out", out, "--scenario", files / "small.toml",
+                  "--reference", files / "policy.npz", "--scheduler", sched_file,
+                  *_library_args(), "--json")
+        assert res.exit_code == 0, res.output
+        assert rows(out) == rows(swept.out)
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()

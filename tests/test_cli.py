@@ -54,6 +54,8 @@ def test_bench_json_contract():
     assert res.exit_code == 0, res.output
     data = json.loads(res.output)
     assert data["rollout_steps_per_s"] > 0 and data["threads"] >= 1
+    assert data["projection_steps_per_s"] > 0 and data["projection_trajectories"] > 0
+    assert data["scoring_steps_per_s"] > 0 and data["scoring_designs"] == 63
 
 
 @pytest.mark.parametrize("args, fragment", [

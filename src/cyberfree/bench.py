@@ -11,9 +11,12 @@ import numpy as np
 from .controllers import MPC
 from .policies import RasterPolicy
 from .scenario import Scenario, paper_scenario
+from .sensors import parse_sensors, region_codes, region_map
 from .simulate import initial_conditions, rollout
+from .synthesis.projection import candidate_modes, mode_rollouts, stratified_starts
 
-__all__ = ["BenchResult", "bench_raster", "benchmark_policy", "run_bench"]
+__all__ = ["BenchResult", "bench_raster", "bench_projection", "bench_scoring", "benchmark_policy",
+           "run_bench"]
 
 
 def benchmark_policy(scn: Scenario, shape: tuple[int, int] = (80, 120)) -> RasterPolicy:
@@ -25,12 +28,26 @@ def benchmark_policy(scn: Scenario, shape: tuple[int, int] = (80, 120)) -> Raste
 
 @dataclass(frozen=True)
 class BenchResult:
+    """Throughputs in trajectory-steps per second (best of ``repeats`` calls each).
+
+    ``rollout_*``: the benchmark raster, fixed horizon. ``projection_*``: Alg. 2's goal-mode
+    rollouts (every start of every region once per mode; the steps counted are those taken
+    before reaching the goal). ``scoring_*``: the sweep's closed-loop scoring of many region
+    tables over the same evaluation starts, with histogram and transition counts.
+    """
+
     rollout_steps_per_s: float
     threads: int
     trajectories: int
     steps: int
     best_seconds: float
     mpc_1000_seconds: float
+    projection_steps_per_s: float = 0.0
+    projection_trajectories: int = 0
+    projection_seconds: float = 0.0
+    scoring_steps_per_s: float = 0.0
+    scoring_designs: int = 0
+    scoring_seconds: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -54,12 +71,58 @@ def bench_raster(scn: Scenario, n: int, repeats: int = 3, seed: int = 0) -> floa
     return _best_of(lambda: rollout(scn, plan, starts), repeats)
 
 
+def bench_projection(scn: Scenario, repeats: int = 3, sensors: str = "medium"
+                     ) -> tuple[float, int, int]:
+    """Alg. 2's rollouts for ``sensors`` against the benchmark raster, every mode a candidate,
+    ``n_projection`` stratified starts per region: (best seconds, trajectories, steps taken)."""
+    sens = parse_sensors(sensors, scn)
+    modes = np.asarray(candidate_modes(scn, None), dtype=np.int64)
+    starts = stratified_starts(scn, sens, scn.montecarlo.n_projection, scn.seeds.projection)
+    codes = region_codes(starts[:, :2], scn, sens)
+    policy = benchmark_policy(scn)
+
+    def run():
+        return mode_rollouts(scn, policy, sens, modes, starts, codes, delta=0.1, i_max=1000,
+                             penalty=100.0)
+
+    taken = int(run().steps_taken.sum())  # also the warm-up
+    return _best_of(run, repeats), len(starts) * len(modes), taken
+
+
+def bench_scoring(scn: Scenario, repeats: int = 3) -> tuple[float, int, int]:
+    """The sweep's scoring of one table per actuator subset (63 for six sources) of the
+    largest sensor set over the ``n_eval`` evaluation starts: (best seconds, designs, steps)."""
+    from .explore.score import SweepInputs, score_vectors
+    from .explore.space import design_space
+    from .metrics import ideal_reference
+
+    space = design_space(scn)
+    sensors = space.sensors_of(max(space.sensor_masks()))
+    codes = np.asarray(region_map(scn, sensors).codes, dtype=np.int64)
+    vectors = []
+    for a_mask in space.actuator_masks():  # a fixed table per subset: σ0 and its modes in turn
+        choice = np.asarray((0, *space.actuators_of(a_mask)), dtype=np.int64)
+        vectors.append(choice[np.arange(len(codes)) % len(choice)])
+    inputs = SweepInputs(scn, space, benchmark_policy(scn), ideal_reference(scn, "mpc"),
+                         scn.montecarlo.n_eval, scn.seeds.eval)
+    starts = inputs.starts
+    score_vectors(inputs, sensors, codes, vectors[:1], starts)  # warm-up: compile or load
+    best = _best_of(lambda: score_vectors(inputs, sensors, codes, vectors, starts), repeats)
+    return best, len(vectors), len(vectors) * len(starts) * scn.steps
+
+
 def run_bench(n: int = 1_000_000, repeats: int = 3, scn: Scenario | None = None) -> BenchResult:
-    """Throughput (trajectory-steps/s) and the 1000-rollout discrete-MPC time."""
+    """Throughputs (trajectory-steps/s) of the raster, projection and scoring workloads, and
+    the 1000-rollout discrete-MPC time."""
     scn = scn or paper_scenario()
     best = bench_raster(scn, n, repeats)
     starts = initial_conditions(scn, 1000, 0)
     rollout(scn, MPC(), starts[:16])
     mpc = _best_of(lambda: rollout(scn, MPC(), starts), repeats)
+    p_best, p_traj, p_steps = bench_projection(scn, repeats)
+    s_best, s_designs, s_steps = bench_scoring(scn, repeats)
     return BenchResult(rollout_steps_per_s=n * scn.steps / best, threads=numba.get_num_threads(),
-                       trajectories=n, steps=scn.steps, best_seconds=best, mpc_1000_seconds=mpc)
+                       trajectories=n, steps=scn.steps, best_seconds=best, mpc_1000_seconds=mpc,
+                       projection_steps_per_s=p_steps / p_best, projection_trajectories=p_traj,
+                       projection_seconds=p_best, scoring_steps_per_s=s_steps / s_best,
+                       scoring_designs=s_designs, scoring_seconds=s_best)

@@ -127,6 +127,11 @@ def bench(n, repeats, as_json) -> None:
         click.echo(f"{res.rollout_steps_per_s / 1e6:.1f} M trajectory-steps/s on "
                    f"{res.threads} threads ({n} x {res.steps} in {res.best_seconds:.3f} s); "
                    f"1000 discrete-MPC rollouts: {res.mpc_1000_seconds:.3f} s")
+        click.echo(f"projection (Alg. 2, goal mode): {res.projection_steps_per_s / 1e6:.1f} M "
+                   f"trajectory-steps/s ({res.projection_trajectories} rollouts in "
+                   f"{res.projection_seconds:.3f} s)")
+        click.echo(f"sweep scoring: {res.scoring_steps_per_s / 1e6:.1f} M trajectory-steps/s "
+                   f"({res.scoring_designs} designs in {res.scoring_seconds:.3f} s)")
 
 
 @main.command()

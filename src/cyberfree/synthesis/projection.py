@@ -28,10 +28,10 @@ import numpy as np
 from ..policies import Policy, RegionPolicy
 from ..scenario import Scenario
 from ..sensors import Comparator, parse_sensors, region_codes, region_map, sample_in_regions
-from ..simulate import rollout
+from ..simulate import RolloutResult, rollout
 
 __all__ = ["ProjectionResult", "project", "candidate_modes", "stratified_starts",
-           "projection_costs"]
+           "projection_costs", "mode_rollouts"]
 
 
 def _frozen(arr: np.ndarray) -> np.ndarray:
@@ -163,6 +163,19 @@ def _group_means(values: np.ndarray, group: np.ndarray, n_groups: int
     return means, counts
 
 
+def mode_rollouts(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
+                  modes: np.ndarray, starts: np.ndarray, start_codes: np.ndarray, *,
+                  delta: float, i_max: int, penalty: float) -> RolloutResult:
+    """The goal-mode rollouts of Alg. 2's inner loop in one call: every start once per mode,
+    in mode-major blocks, the mode held while in the start's own region."""
+    n = len(starts)
+    batch = np.tile(starts, (len(modes), 1))
+    b_codes = np.tile(start_codes, len(modes))
+    b_modes = np.repeat(modes, n)
+    return rollout(scn, outside, batch, steps=i_max, goal_delta=delta, penalty=penalty,
+                   inside=(tuple(sensors), b_codes, b_modes))
+
+
 def projection_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
                      modes: Sequence[int], starts: np.ndarray, codes: np.ndarray, *,
                      delta: float = 0.1, i_max: int = 1000, penalty: float = 100.0
@@ -183,12 +196,8 @@ def projection_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparato
     known = (len(codes) > 0) & (codes[region_c] == start_codes)
     if not np.all(known):
         raise ValueError("some starts lie in no listed region (codes must cover them)")
-    # batch layout: mode-major blocks of all starts, so one call covers regions × modes × starts
-    batch = np.tile(starts, (n_modes, 1))
-    b_codes = np.tile(start_codes, n_modes)
-    b_modes = np.repeat(modes_arr, n)
-    res = rollout(scn, outside, batch, steps=i_max, goal_delta=delta, penalty=penalty,
-                  inside=(tuple(sensors), b_codes, b_modes))
+    res = mode_rollouts(scn, outside, sensors, modes_arr, starts, start_codes, delta=delta,
+                        i_max=i_max, penalty=penalty)
     group = np.tile(region_c, n_modes) * n_modes + np.repeat(np.arange(n_modes), n)
     means, counts = _group_means(res.cost, group, len(codes) * n_modes)
     return means.reshape(len(codes), n_modes), counts.reshape(len(codes), n_modes)[:, 0]

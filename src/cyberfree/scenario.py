@@ -33,6 +33,8 @@ MAX_SOURCES = 32
 MAX_STEPS = 10_000_000
 #: most candidate locations of the continuous MPC's lattice over the workspace
 MAX_LATTICE = 10_000
+#: bound of every cost weight: an episode's cost stays far from overflow
+MAX_WEIGHT = 1e12
 #: base files followed from one scenario file
 MAX_BASE_DEPTH = 8
 
@@ -89,7 +91,8 @@ class Dynamics(_Section):
     vmax: PositiveFloat
 
 
-Matrix4 = list[Finite] | list[list[Finite]]
+Weight = Annotated[float, Field(allow_inf_nan=False, ge=-MAX_WEIGHT, le=MAX_WEIGHT)]
+Matrix4 = list[Weight] | list[list[Weight]]
 
 
 class Cost(_Section):
@@ -280,7 +283,11 @@ def _as_matrix(value: list) -> np.ndarray:
 
 
 def _format_error(err: ValidationError, source: str) -> str:
-    first = err.errors()[0]
+    errors = err.errors()
+    # of the errors at the first field, the deepest: for a value that may be a list or a
+    # matrix it is the one of the form the user wrote
+    first = max((e for e in errors if e["loc"][:2] == errors[0]["loc"][:2]),
+                key=lambda e: len(e["loc"]))
     # union members appear in the location as type names ("list[float]"); users never wrote them
     loc = ".".join(str(p) for p in first["loc"] if not str(p).startswith(("list[", "float")))
     msg = first["msg"].removeprefix("Value error, ")

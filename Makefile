@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup test reproduce bench lint docs clean
+.PHONY: setup test reproduce explore bench lint docs clean
 
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PY) -m venv $(VENV)
@@ -19,6 +19,9 @@ test: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/cyberfree reproduce --out results/
 
+explore: $(STAMP)
+	$(BIN)/cyberfree explore --out explore-results/
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_rollouts.py
 
@@ -29,4 +32,4 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 
 clean:
-	rm -rf $(VENV) results
+	rm -rf $(VENV) results explore-results

@@ -62,18 +62,24 @@ _LAZY = {
     "project_design": "cyberfree.stages.sensors",
     "run_reproduction": "cyberfree.reproduce",
     "run_bench": "cyberfree.bench",
+    "explore_designs": "cyberfree.explore.sweep",
+    "design_space": "cyberfree.explore.space",
+    "export_stored": "cyberfree.explore.export",
 }
+#: public names that differ from the name in their module
+_ALIASES = {"explore_designs": "explore"}
 
 
 def __getattr__(name: str):
     if name in _LAZY:
         import importlib
 
-        return getattr(importlib.import_module(_LAZY[name]), name)
+        return getattr(importlib.import_module(_LAZY[name]), _ALIASES.get(name, name))
     raise AttributeError(f"module 'cyberfree' has no attribute {name!r}")
 
 __all__ = [
-    "actuation_first", "chattering_policy", "continuous_region_policy", "project",
+    "actuation_first", "chattering_policy", "continuous_region_policy", "design_space",
+    "explore_designs", "export_stored", "project",
     "project_design", "run_bench", "run_reproduction", "sensing_first",
     "MPC", "Comparator", "ContinuousMPC", "ContinuousRegionPolicy", "Evaluation", "FixedMode",
     "GraphEntropy", "MemoryLimitError", "Plan", "Policy", "RasterPolicy", "Reference", "RegionMap",

@@ -1,6 +1,7 @@
 """Every bad input is refused the same way: the project's one-line error (exit code 2 at the
 command line, nothing written, no traceback). Generated broken scenario files and option
-values (hypothesis) and a table of broken invocations of every command."""
+values (hypothesis, derandomized so that every run tries the same cases) and a table of
+broken invocations of every command."""
 
 import json
 import math
@@ -107,7 +108,8 @@ def _assert_one_line(err: Exception) -> None:
     assert msg and "\n" not in msg, msg
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(mutations)
 def test_broken_scenarios_give_only_one_line_errors(changes):
     data = _mutated(changes)
@@ -125,7 +127,7 @@ def test_broken_scenarios_give_only_one_line_errors(changes):
     assert facts.steps >= 1 and facts.evaluation_bytes > 0
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.text(max_size=200))
 def test_any_text_is_a_scenario_or_one_line_error(text):
     with tempfile.TemporaryDirectory() as tmp:
@@ -137,7 +139,7 @@ def test_any_text_is_a_scenario_or_one_line_error(text):
             _assert_one_line(err)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, derandomize=True)
 @given(st.one_of(st.text(max_size=12), st.sampled_from(["paper", "paper.toml", "../x"])))
 def test_any_base_is_resolved_or_one_line_error(base):
     with tempfile.TemporaryDirectory() as tmp:
@@ -154,7 +156,7 @@ option_text = st.one_of(st.text(max_size=20),
                         st.from_regex(r"[0-9 ,;/x-]{0,12}", fullmatch=True))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(option_text)
 def test_option_parsers_raise_only_one_line_errors(text):
     scn = cf.paper_scenario()
@@ -167,7 +169,7 @@ def test_option_parsers_raise_only_one_line_errors(text):
             _assert_one_line(err)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(st.text(alphabet="0123456789.,-+eainf ", max_size=16))
 def test_simulate_start_is_run_or_refused(text):
     res = CliRunner().invoke(main, ["simulate", "--start", text, "--mode", "1", "--steps", "2",

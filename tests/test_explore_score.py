@@ -48,3 +48,32 @@ def test_entropy_from_counts_matches_transition_entropy():
     counts = np.zeros((5, 5), np.int64)
     np.add.at(counts, (a, b), 1)
     assert entropy_from_counts(counts.ravel()) == transition_entropy(labels).nats
+
+
+@pytest.mark.parametrize("lookup", ["hashed regions", "full transition slots"])
+def test_sparse_lookups_and_the_slow_path_give_the_same_rows(inputs, monkeypatch, lookup):
+    """Regions found by hashing (as for more than 16 sensors) and transition slots that run
+    out (the slow path) give the rows of the direct lookup, bit for bit."""
+    import cyberfree.sweep_kernels as sk
+
+    masks = [1000, 1023]  # 1000: a cell leaves D onto a code that is no region
+    expected = score_chunk(inputs, masks)
+    if lookup == "hashed regions":
+        monkeypatch.setattr(sk, "DIRECT_SENSORS", 0)
+    else:
+        monkeypatch.setattr(sk, "pair_slots", lambda n_nodes: 4)
+    assert score_chunk(inputs, masks) == expected
+
+
+def test_cells_leaving_d_visit_codes_that_are_no_region_and_score_exactly(inputs):
+    """The off-D case is real (here: sensors 1000, actuator 6 only), and still exact."""
+    scn, space = inputs.scenario, inputs.space
+    s_mask, a_mask = 1000, 32
+    row = {r[0]: r for r in score_chunk(inputs, [s_mask])}[space.design_id(s_mask, a_mask)]
+    sensors = space.sensors_of(s_mask)
+    res = project(scn, inputs.reference, sensors, space.actuators_of(a_mask))
+    ev = evaluate(scn, RegionPolicy(sensors, dict(res.one_pass)), reference=inputs.ideal)
+    codes = RegionPolicy(sensors, {}).codes(scn, ev.states[..., :2])
+    assert not np.isin(codes, res.codes).all()
+    assert (row[6], row[7], row[8], row[10]) == (
+        ev.entropy_nats, ev.kl_nats, ev.mean_cost, ev.mean_final_distance)

@@ -1,11 +1,16 @@
 """Compiled inner loop of the design-space sweep: many region tables over the same starts.
 
-A sensor set's designs differ only in their code → mode table, so one call advances every
+A sensor set's designs differ only in their region → mode table, so one call advances every
 table's trajectories from the same seeded starts and records what the scores need: the
 cost and final position of every trajectory, the occupancy histogram (for KL) and the
-region-to-region transition counts (for the graph entropy) of every table. Arithmetic is
-that of :func:`cyberfree.kernels.rollout` step for step, so every number equals the one
+counts of consecutive (code, code) pairs (for the graph entropy) of every table. Arithmetic
+is that of :func:`cyberfree.kernels.rollout` step for step, so every number equals the one
 :func:`cyberfree.metrics.evaluate` gives for the same design, bit for bit.
+
+Nothing here is sized 2^(sensors): a code finds its region through a small open-addressing
+table (or a direct one for few sensors), and transitions are counted in per-table
+open-addressing slots keyed by the code pair, so a design may have up to
+:data:`MAX_SENSORS` sensors.
 """
 
 from __future__ import annotations
@@ -15,15 +20,23 @@ from numba import njit, prange
 
 from .kernels import BLOCK, _quad, _sign, _step
 
-#: slots per table for transitions that touch a code outside D's regions (open addressing)
-OFF_SLOTS = 4096
+#: a code pair (from, to) is one int64 key: 2 · sensors bits
+MAX_SENSORS = 31
+#: up to this many sensors a code finds its region by direct indexing (2^n entries)
+DIRECT_SENSORS = 16
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: spreads bit-mask keys
 
 
 @njit(cache=True, inline="always")
-def _count_off(keys, counts, key):
-    """Add one to ``key``'s count in an open-addressing table; False when it is full."""
+def _slot(key, shift):
+    return np.int64((np.uint64(key) * _GOLDEN) >> np.uint64(shift))
+
+
+@njit(cache=True, inline="always")
+def _count_pair(keys, counts, key, shift):
+    """Add one to ``key``'s count in open-addressing slots; False when they are full."""
     cap = keys.shape[0]
-    h = key % cap
+    h = _slot(key, shift)
     for _ in range(cap):
         if keys[h] == key:
             counts[h] += 1
@@ -34,6 +47,54 @@ def _count_off(keys, counts, key):
             return True
         h = h + 1 if h + 1 < cap else 0
     return False
+
+
+@njit(cache=True, inline="always")
+def _node(code, direct, node_keys, node_vals, shift, n_nodes):
+    """Region index of a code, or ``n_nodes`` for a code that is no region of D."""
+    if direct.shape[0] > 0:
+        return direct[code]
+    h = _slot(code, shift)
+    cap = node_keys.shape[0]
+    for _ in range(cap):
+        k = node_keys[h]
+        if k == code:
+            return node_vals[h]
+        if k < 0:
+            return n_nodes
+        h = h + 1 if h + 1 < cap else 0
+    return n_nodes
+
+
+def region_index(codes: np.ndarray, n_sensors: int):
+    """The code → region lookup the kernel reads: ``(direct, keys, values, shift)``.
+
+    Direct (an array of 2^n entries) for up to :data:`DIRECT_SENSORS` sensors, else
+    open-addressing slots at most half full.
+    """
+    codes = np.asarray(codes, dtype=np.int64)
+    n = len(codes)
+    if n_sensors <= DIRECT_SENSORS:
+        direct = np.full(1 << n_sensors, n, np.int64)
+        direct[codes] = np.arange(n)
+        return direct, np.full(1, -1, np.int64), np.zeros(1, np.int64), 63
+    bits = max(4, int(np.ceil(np.log2(2 * n + 1))))
+    keys = np.full(1 << bits, -1, np.int64)
+    vals = np.zeros(1 << bits, np.int64)
+    shift = 64 - bits
+    for k, c in enumerate(codes):
+        h = int((np.uint64(c) * _GOLDEN) >> np.uint64(shift))
+        while keys[h] >= 0:
+            h = (h + 1) % len(keys)
+        keys[h] = c
+        vals[h] = k
+    return np.zeros(0, np.int64), keys, vals, shift
+
+
+def pair_slots(n_nodes: int) -> int:
+    """Transition slots per table (a power of two): room for every region's self-transition
+    and several neighbours, and for cells that leave D."""
+    return 1 << max(10, int(np.ceil(np.log2(16 * (n_nodes + 1)))))
 
 
 @njit(cache=True, inline="always")
@@ -51,39 +112,42 @@ def _block_codes(xs, ys, src, sens, eps2, d2, codes):
         j = sens[q, 1]
         for lane in range(BLOCK):
             if d2[i, lane] < d2[j, lane]:
-                codes[lane] |= 1 << q
+                codes[lane] |= np.int64(1) << q
 
 
 @njit(cache=True, parallel=True)
-def score_tables(starts, sens, tables, node_of, n_nodes, src, acts, steps, dt, eps, vmax,
-                 goal, Q, P1, hbox, gx, gy):
-    """Fixed-horizon rollouts of every table in ``tables`` (T, 2^k) from ``starts`` (n, 4).
+def score_tables(starts, sens, modes, direct, node_keys, node_vals, node_shift, n_slots, src,
+                 acts, steps, dt, eps, vmax, goal, Q, P1, hbox, gx, gy):
+    """Fixed-horizon rollouts of every region table from ``starts`` (n, 4).
 
-    ``node_of[code]`` is the FSM node of a code (its region index), or ``n_nodes`` for a code
-    that is no region of D (a cell that left D). Transitions between regions are counted on
-    an ``n_nodes²`` matrix; one that touches another code is counted under the key
-    ``from_code · 2^k + to_code`` in the table's ``off_keys``/``off_counts`` slots
-    (``off_full[t]`` is set if they run out). Returns ``cost`` (T, n), ``final`` (T, n, 2)
-    positions, ``hist`` (T, gx, gy) occupancy counts of every visited position (starts
-    included), ``trans`` (T, n_nodes, n_nodes) and the off-region slots. Tables run in
-    parallel; each table's lanes in lockstep blocks, so results do not depend on the thread
-    count.
+    ``modes`` (T, R + 1): the mode of each region of D per table, column R (codes that are
+    no region of D, visited by cells that left D) σ0. Codes find their region through
+    ``direct`` or ``node_keys``/``node_vals`` (see :func:`region_index`). Returns ``cost``
+    (T, n), ``final`` (T, n, 2) positions, ``hist`` (T, gx, gy) occupancy counts of every
+    visited position (starts included), and per table ``n_slots`` transition slots:
+    ``pair_keys`` (``from_code · 2^k + to_code``, -1 for empty), ``pair_counts`` and
+    ``full`` (slots ran out: the caller falls back to the slow path). Tables run in
+    parallel; each table's lanes in lockstep blocks, so results do not depend on the
+    thread count.
     """
     n = starts.shape[0]
-    n_tab = tables.shape[0]
+    n_tab = modes.shape[0]
+    n_nodes = modes.shape[1] - 1
     eps2 = eps * eps
     g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
+    k_bits = sens.shape[0]
+    pair_shift = 64 - int(np.log2(n_slots))
     cost = np.empty((n_tab, n))
     final = np.empty((n_tab, n, 2))
     hist = np.zeros((n_tab, gx, gy), np.int64)
-    trans = np.zeros((n_tab, n_nodes, n_nodes), np.int64)
-    off_keys = np.full((n_tab, OFF_SLOTS), -1, np.int64)
-    off_counts = np.zeros((n_tab, OFF_SLOTS), np.int64)
-    off_full = np.zeros(n_tab, np.bool_)
-    shift = sens.shape[0]
+    pair_keys = np.full((n_tab, n_slots), -1, np.int64)
+    pair_counts = np.zeros((n_tab, n_slots), np.int64)
+    full = np.zeros(n_tab, np.bool_)
     nblocks = (n + BLOCK - 1) // BLOCK
     for t in prange(n_tab):
-        table = tables[t]
+        table = modes[t]
+        keys_t = pair_keys[t]
+        counts_t = pair_counts[t]
         xs = np.empty(BLOCK)
         ys = np.empty(BLOCK)
         vxs = np.empty(BLOCK)
@@ -94,7 +158,7 @@ def score_tables(starts, sens, tables, node_of, n_nodes, src, acts, steps, dt, e
         tw = np.empty(BLOCK)
         codes = np.empty(BLOCK, np.int64)
         prev = np.empty(BLOCK, np.int64)
-        prev_code = np.empty(BLOCK, np.int64)
+        act = np.empty(BLOCK, np.int64)
         d2 = np.empty((src.shape[0], BLOCK))
         for b in range(nblocks):
             i0 = b * BLOCK
@@ -108,14 +172,16 @@ def score_tables(starts, sens, tables, node_of, n_nodes, src, acts, steps, dt, e
                 Js[lane] = 0.0
             _block_codes(xs, ys, src, sens, eps2, d2, codes)
             for lane in range(m):
-                prev[lane] = node_of[codes[lane]]
-                prev_code[lane] = codes[lane]
+                prev[lane] = codes[lane]
                 fx = min(max((xs[lane] - hbox[0]) * hbox[2], 0.0), gx - 1.0)
                 fy = min(max((ys[lane] - hbox[1]) * hbox[3], 0.0), gy - 1.0)
                 hist[t, int(fx), int(fy)] += 1
             for _ in range(steps):
+                for lane in range(BLOCK):
+                    act[lane] = table[_node(codes[lane], direct, node_keys, node_vals,
+                                            node_shift, n_nodes)]
                 for lane in range(BLOCK):  # gather first, so the step below is arithmetic
-                    a = table[codes[lane]]
+                    a = act[lane]
                     tx[lane] = acts[a, 0]
                     ty[lane] = acts[a, 1]
                     tw[lane] = acts[a, 2]
@@ -134,14 +200,10 @@ def score_tables(starts, sens, tables, node_of, n_nodes, src, acts, steps, dt, e
                     Js[lane] += dt * _quad(Q, x - g0, y - g1, vx - g2, vy - g3)
                 _block_codes(xs, ys, src, sens, eps2, d2, codes)
                 for lane in range(m):  # records: scatter updates, real lanes only
-                    node = node_of[codes[lane]]
-                    if node < n_nodes and prev[lane] < n_nodes:
-                        trans[t, prev[lane], node] += 1
-                    elif not _count_off(off_keys[t], off_counts[t],
-                                        (prev_code[lane] << shift) | codes[lane]):
-                        off_full[t] = True
-                    prev[lane] = node
-                    prev_code[lane] = codes[lane]
+                    if not _count_pair(keys_t, counts_t, (prev[lane] << k_bits) | codes[lane],
+                                       pair_shift):
+                        full[t] = True
+                    prev[lane] = codes[lane]
                     fx = min(max((xs[lane] - hbox[0]) * hbox[2], 0.0), gx - 1.0)
                     fy = min(max((ys[lane] - hbox[1]) * hbox[3], 0.0), gy - 1.0)
                     hist[t, int(fx), int(fy)] += 1
@@ -150,4 +212,4 @@ def score_tables(starts, sens, tables, node_of, n_nodes, src, acts, steps, dt, e
                                                       vxs[lane] - g2, vys[lane] - g3)
                 final[t, i0 + lane, 0] = xs[lane]
                 final[t, i0 + lane, 1] = ys[lane]
-    return cost, final, hist, trans, off_keys, off_counts, off_full
+    return cost, final, hist, pair_keys, pair_counts, full

@@ -73,17 +73,12 @@ def entropy_from_counts(counts: np.ndarray) -> float:
     return max(0.0, float(-(p * np.log(p)).sum()))
 
 
-def _entropy(codes: np.ndarray, k: int, trans: np.ndarray, off_keys: np.ndarray,
-             off_counts: np.ndarray) -> float:
-    """Entropy of one table's transitions: region pairs plus pairs through other codes,
-    all in (from, to) code order as :func:`~cyberfree.metrics.transition_counts` lists them."""
-    used = off_keys >= 0
-    if not used.any():  # row-major over regions sorted by code is already that order
-        return entropy_from_counts(trans.ravel())
-    i, j = np.nonzero(trans)
-    keys = np.concatenate([(codes[i] << k) | codes[j], off_keys[used]])
-    counts = np.concatenate([trans[i, j], off_counts[used]])
-    return entropy_from_counts(counts[np.argsort(keys, kind="stable")])
+def _entropy(k: int, pair_keys: np.ndarray, pair_counts: np.ndarray) -> float:
+    """Entropy of one table's transitions. Keys ``from · 2^k + to`` sort as
+    :func:`~cyberfree.metrics.transition_counts` lists the pairs: by (from, to) code."""
+    used = pair_keys >= 0
+    order = np.argsort(pair_keys[used], kind="stable")
+    return entropy_from_counts(pair_counts[used][order])
 
 
 def _tables_of(cost: np.ndarray, modes: tuple[int, ...], space: DesignSpace
@@ -127,37 +122,37 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
                   ) -> list[ScoredTable]:
     """Closed-loop scores of region tables (one mode per code of ``codes``) over the
     inputs' evaluation starts, in one compiled call."""
-    from ..sweep_kernels import score_tables
+    from ..sweep_kernels import pair_slots, region_index, score_tables
 
     scn = inputs.scenario
     sensors = tuple(sensors)
     k = len(sensors)
     n_nodes = len(codes)
-    node_of = np.full(1 << k, n_nodes, np.int64)
-    node_of[codes] = np.arange(n_nodes)
-    tables = np.zeros((len(vectors), 1 << k), np.int64)
+    modes = np.zeros((len(vectors), n_nodes + 1), np.int64)  # last column: off-D codes, σ0
     for t, vec in enumerate(vectors):
-        tables[t, codes] = vec
+        modes[t, :n_nodes] = vec
+    direct, node_keys, node_vals, node_shift = region_index(codes, k)
     starts = inputs.starts if starts is None else starts
     gx, gy = scn.montecarlo.kl_grid
     (x0, x1), (y0, y1) = scn.bounds
     hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
-    cost, final, hist, trans, off_keys, off_counts, off_full = score_tables(
-        starts, sensor_pairs(sensors), tables, node_of, n_nodes,
-        np.ascontiguousarray(scn.source_xy), mode_actuators(scn), scn.steps, scn.dt,
-        scn.dynamics.eps, scn.dynamics.vmax, scn.goal_state, scn.Q, scn.P1, hbox, gx, gy)
+    cost, final, hist, pair_keys, pair_counts, full = score_tables(
+        starts, sensor_pairs(sensors), modes, direct, node_keys, node_vals, node_shift,
+        pair_slots(n_nodes), np.ascontiguousarray(scn.source_xy), mode_actuators(scn),
+        scn.steps, scn.dt, scn.dynamics.eps, scn.dynamics.vmax, scn.goal_state, scn.Q, scn.P1,
+        hbox, gx, gy)
     goal = scn.goal_state[:2]
     alpha = scn.montecarlo.kl_alpha
     n = len(starts)
     scored = []
     for t, vec in enumerate(vectors):
         table = {int(c): int(m) for c, m in zip(codes, vec, strict=True)}
-        if off_full[t]:  # more distinct off-region transitions than slots: the slow path
+        if full[t]:  # more distinct transitions than slots: the slow path
             ev = evaluate(scn, RegionPolicy(sensors, table), reference=inputs.ideal,
                           n=inputs.n_eval, seed=inputs.seed)
             h = float(ev.entropy_nats)
         else:
-            h = _entropy(codes, k, trans[t], off_keys[t], off_counts[t])
+            h = _entropy(k, pair_keys[t], pair_counts[t])
         c = cost[t]
         scored.append(ScoredTable(
             table=table, entropy_nats=h,

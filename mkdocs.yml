@@ -20,6 +20,7 @@ theme:
 nav:
   - Home: index.md
   - Method: method.md
+  - Exploring a design space: explore.md
   - API reference:
       - Overview: api/index.md
       - Scenarios: api/scenario.md
@@ -29,6 +30,7 @@ nav:
       - Metrics: api/metrics.md
       - Synthesis and design: api/synthesis.md
       - Reproduction and benchmark: api/pipeline.md
+      - Design-space exploration: api/explore.md
 
 # strict builds fail on any of these: a broken link or anchor, a page missing from the nav
 validation:

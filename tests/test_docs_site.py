@@ -32,7 +32,14 @@ def documented_names() -> dict[str, str]:
 
 
 def test_api_pages_cover_the_public_api():
-    missing = sorted(set(cyberfree.__all__) - set(documented_names()))
+    """Every public name's object (an alias too) is documented where it is defined."""
+    paths = {path for page in API.glob("*.md")
+             for path in re.findall(r"^:::\s+(\S+)", page.read_text(), re.MULTILINE)}
+    missing = []
+    for name in cyberfree.__all__:
+        obj = getattr(cyberfree, name)
+        if f"{obj.__module__}.{obj.__qualname__}" not in paths:
+            missing.append(name)
     assert not missing, f"public names without an API entry in docs/api/: {missing}"
 
 

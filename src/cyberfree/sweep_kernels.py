@@ -83,7 +83,7 @@ def region_index(codes: np.ndarray, n_sensors: int):
     vals = np.zeros(1 << bits, np.int64)
     shift = 64 - bits
     for k, c in enumerate(codes):
-        h = int((np.uint64(c) * _GOLDEN) >> np.uint64(shift))
+        h = ((int(c) * int(_GOLDEN)) & 0xFFFFFFFFFFFFFFFF) >> shift  # _slot, in Python ints
         while keys[h] >= 0:
             h = (h + 1) % len(keys)
         keys[h] = c

@@ -311,9 +311,9 @@ def _codes_from(d2, sens, n, out):
     for q in range(sens.shape[0]):
         i = sens[q, 0]
         j = sens[q, 1]
-        for lane in range(n):
-            if d2[i, lane] < d2[j, lane]:
-                out[lane] |= 1 << q
+        bit = 1 << q
+        for lane in range(n):  # a select, not a branch: the loop vectorises
+            out[lane] |= bit if d2[i, lane] < d2[j, lane] else 0
 
 
 @njit(cache=True, inline="always")
@@ -340,10 +340,10 @@ def _block_actuators(xs, ys, n, ipar, raster, rbox, sens, table, src, osens, oco
     else:
         nx = raster.shape[0]
         ny = raster.shape[1]
-        for lane in range(n):
+        for lane in range(n):  # int32 cells (a vector convert) and unsigned indices
             fx = min(max((xs[lane] - rbox[0]) * rbox[2], 0.0), nx - 1.0)
             fy = min(max((ys[lane] - rbox[1]) * rbox[3], 0.0), ny - 1.0)
-            acc[lane] = raster[int(fx), int(fy)]
+            acc[lane] = raster[np.uint32(np.int32(fx)), np.uint32(np.int32(fy))]
     if override != 0:
         if same:  # the override reads the same sensors as the policy: same codes
             for lane in range(n):
@@ -351,8 +351,7 @@ def _block_actuators(xs, ys, n, ipar, raster, rbox, sens, table, src, osens, oco
         else:
             _codes_from(d2, osens, n, co)
         for lane in range(n):
-            if co[lane] == ocodes[lane]:
-                acc[lane] = oacts[lane]
+            acc[lane] = oacts[lane] if co[lane] == ocodes[lane] else acc[lane]
 
 
 @njit(cache=True, inline="always")
@@ -472,11 +471,11 @@ def _raster_block(xs, ys, vxs, vys, Js, steps, cx, cy, cw, ny, rbox, nxm1, nym1,
 def _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2):
     """Mark live lanes within δ of the goal as done at step k; return how many arrived."""
     arrived = 0
-    for lane in range(m):
-        if live[lane] and (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2 < delta2:
-            live[lane] = False
-            done_at[lane] = k
-            arrived += 1
+    for lane in range(m):  # selects, not branches: the loop vectorises
+        now = live[lane] and (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2 < delta2
+        live[lane] = live[lane] and not now
+        done_at[lane] = k if now else done_at[lane]
+        arrived += 1 if now else 0
     return arrived
 
 
@@ -489,6 +488,9 @@ def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, ra
     vmax = fpar[F_VMAX]
     eps2 = fpar[F_EPS] ** 2
     delta2 = fpar[F_DELTA] ** 2
+    tx = np.empty(BLOCK)
+    ty = np.empty(BLOCK)
+    tw = np.empty(BLOCK)
     nlive = m
     for k in range(steps):
         nlive -= _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2)
@@ -496,13 +498,19 @@ def _goal_lookup_block(xs, ys, vxs, vys, live, done_at, m, steps, ipar, fpar, ra
             return
         _block_actuators(xs, ys, m, ipar, raster, rbox, sens, table, src, osens,
                          ocodes, oacts, eps2, dsrc, cb, co, acc, same)
-        for lane in range(m):
-            if live[lane]:
-                x = xs[lane]
-                y = ys[lane]
-                ax, ay = _accel(x, y, acts, acc[lane], eps2)
-                xs[lane], ys[lane], vxs[lane], vys[lane] = _step(x, y, vxs[lane], vys[lane],
-                                                                 ax, ay, dt, vmax)
+        for lane in range(m):  # gather first, so the step below is pure arithmetic
+            a = np.uint32(acc[lane])  # unsigned: no negative-index wraparound code
+            tx[lane] = acts[a, 0]
+            ty[lane] = acts[a, 1]
+            tw[lane] = acts[a, 2]
+        for lane in range(m):  # every lane steps; arrived ones keep their state (a select)
+            x, y, vx, vy = _lane_step(xs[lane], ys[lane], vxs[lane], vys[lane], tx[lane],
+                                      ty[lane], tw[lane], dt, vmax, eps2)
+            keep = not live[lane]
+            xs[lane] = xs[lane] if keep else x
+            ys[lane] = ys[lane] if keep else y
+            vxs[lane] = vxs[lane] if keep else vx
+            vys[lane] = vys[lane] if keep else vy
 
 
 @njit(cache=True, parallel=True)

@@ -92,3 +92,14 @@ def test_site_renders_in_chromium(site):
             assert page.locator(f"[id='{target}']").is_visible()
         finally:
             browser.close()
+
+
+def test_index_quick_start_is_the_readme_s():
+    """The site's quick start is lines of the README's, which test_readme.py runs."""
+    def python(path: Path) -> list[str]:
+        text = path.read_text(encoding="utf-8")
+        return [ln for b in re.findall(r"```python\n(.*?)```", text, re.DOTALL)
+                for ln in b.splitlines() if ln.strip()]
+
+    index, readme = python(ROOT / "docs" / "index.md"), python(ROOT / "README.md")
+    assert index and set(index) <= set(readme), sorted(set(index) - set(readme))

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .kernels import BLOCK, _quad, _sign, _step
+from .kernels import BLOCK, _fsign, _quad, _step
 
 #: a code pair (from, to) is one int64 key: 2 · sensors bits
 MAX_SENSORS = 31
@@ -110,9 +110,9 @@ def _block_codes(xs, ys, src, sens, eps2, d2, codes):
     for q in range(sens.shape[0]):
         i = sens[q, 0]
         j = sens[q, 1]
-        for lane in range(BLOCK):
-            if d2[i, lane] < d2[j, lane]:
-                codes[lane] |= np.int64(1) << q
+        bit = np.int64(1) << q
+        for lane in range(BLOCK):  # a select, not a branch: the loop vectorises
+            codes[lane] |= bit if d2[i, lane] < d2[j, lane] else 0
 
 
 @njit(cache=True, parallel=True)
@@ -191,8 +191,8 @@ def score_tables(starts, sens, modes, direct, node_keys, node_vals, node_shift, 
                     dx = tx[lane] - x
                     dy = ty[lane] - y
                     inv = tw[lane] / max(dx * dx + dy * dy, eps2)
-                    x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _sign(dx),
-                                         inv * _sign(dy), dt, vmax)
+                    x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _fsign(dx),
+                                         inv * _fsign(dy), dt, vmax)
                     xs[lane] = x
                     ys[lane] = y
                     vxs[lane] = vx

@@ -253,6 +253,12 @@ BROKEN = [
     (["scenario", "check", "{bad}"], "cost.Q"),
     (["scenario", "check", "{nan}"], "dynamics.dt"),
     (["scenario", "frobnicate"], "No such command 'frobnicate'"),
+    # explore, export
+    (["explore", "--sensors", "9/9", "--out", "{out}"], "--sensors"),
+    (["explore", "--out", "{file}"], "not a directory"),
+    (["explore", "--scenario", "{bad}", "--out", "{out}"], "cost.Q"),
+    (["export", "--design", "1/2:1", "--out", "{out}"], "Missing argument 'STORE_DIR'"),
+    (["export", "{used}", "--design", "1/2:1", "--out", "{out}"], "not an explore store"),
 ]
 
 
@@ -296,6 +302,5 @@ def test_the_table_covers_every_command():
 
     groups = {name for name, cmd in main.commands.items() if hasattr(cmd, "commands")}
     covered = {tuple(args[:2]) if args[0] in groups else (args[0],) for args, _ in BROKEN}
-    known_elsewhere = {("explore",), ("export",)}  # being built; their own tests guard them
-    missing = set(leaves(main)) - covered - known_elsewhere
+    missing = set(leaves(main)) - covered
     assert not missing, f"add broken invocations for {sorted(missing)}"

@@ -205,7 +205,7 @@ def test_kill_9_then_resume_equals_an_uninterrupted_run(files, tmp_path):
     while time.time() < deadline:
         try:
             with sqlite3.connect(out / "designs.sqlite") as conn:
-                if conn.execute("SELECT COUNT(*) FROM chunks").fetchone()[0] >= 1:
+                if conn.execute("SELECT COUNT(*) FROM sets").fetchone()[0] >= 1:
                     break
         except sqlite3.Error:
             pass
@@ -214,7 +214,7 @@ def test_kill_9_then_resume_equals_an_uninterrupted_run(files, tmp_path):
     proc.wait()
     with sqlite3.connect(out / "designs.sqlite") as conn:
         (n_rows,) = conn.execute("SELECT COUNT(*) FROM designs").fetchone()
-        (marked,) = conn.execute("SELECT COALESCE(SUM(designs), 0) FROM chunks").fetchone()
+        (marked,) = conn.execute("SELECT COALESCE(SUM(designs), 0) FROM sets").fetchone()
     assert n_rows == marked  # only whole chunks
     assert _cli("explore", "--out", out, *args).wait(timeout=600) == 0
     assert rows(out) == rows(ref)

@@ -39,7 +39,7 @@ class _Bar:
             self.progress.__exit__(*exc)
         return False
 
-    def __call__(self, what: str, done: int, total: int) -> None:
+    def __call__(self, what: str, done: int, total: int, note: str = "") -> None:
         import time
 
         if not self.tasks:
@@ -51,8 +51,10 @@ class _Bar:
             return
         t0, d0 = self.first[what]
         dt = time.perf_counter() - t0
-        rate = f"{(done - d0) / dt:,.0f} {what}/s" if dt > 0 and what == "designs" else ""
-        self.progress.update(self.tasks[what], completed=done, rate=rate)
+        rate = f"{(done - d0) / dt:,.0f} designs/s" if dt > 0 and what in (
+            "designs", "generations") else ""
+        self.progress.update(self.tasks[what], completed=done,
+                             rate=f"{note}  {rate}" if note else rate)
 
 
 @click.command("explore")
@@ -75,10 +77,20 @@ class _Bar:
               help="Run on an existing Dask cluster: tcp://host:port or a scheduler file.")
 @click.option("--reference", type=click.Path(dir_okay=False, path_type=Path), default=None,
               metavar="FILE", help="Reference policy (.npz); default: Algorithm 1's result.")
+@click.option("--search", type=click.Choice(["nsga2", "nsga3"]), default=None,
+              help="Search sensor sets (multi-objective evolution) instead of enumerating.")
+@click.option("--budget", type=int, default=None, metavar="N",
+              help="With --search: designs to store (each sensor set brings all of its "
+                   "actuator subsets).")
+@click.option("--search-seed", type=int, default=0, show_default=True,
+              help="Seed of the search (the scores' seeds come from the scenario).")
+@click.option("--max-exhaustive", type=int, default=200_000, show_default=True,
+              help="Without --search, refuse spaces with more designs than this.")
 @json_option
 @user_errors
 def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuators, objectives,
-                    workers, scheduler, reference, as_json) -> None:
+                    workers, scheduler, reference, search, budget, search_seed, max_exhaustive,
+                    as_json) -> None:
     """Score every sensor x actuator design of a cell, store it, and rank its Pareto front."""
     from ..explore.engine import EngineError
     from ..explore.store import StoreError
@@ -88,6 +100,8 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
     scn = load_scenario(scenario)
     if workers is not None and workers < 1:
         raise InputError(f"--workers must be at least 1; got {workers}")
+    if budget is not None and search is None:
+        raise InputError("--budget is for --search; an exhaustive sweep scores every design")
     ref = None
     if reference is not None:
         if not reference.is_file():
@@ -98,7 +112,8 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
             result = explore(scn, out, sensors=sensors, actuators=actuators,
                              max_sensors=max_sensors, max_actuators=max_actuators,
                              objectives=objectives, workers=workers, scheduler=scheduler,
-                             reference=ref, progress=bar)
+                             reference=ref, progress=bar, search=search, budget=budget,
+                             search_seed=search_seed, max_exhaustive=max_exhaustive)
     except (StoreError, EngineError) as err:
         raise InputError(str(err)) from None
     if as_json:

@@ -190,7 +190,8 @@ def rescore_chunk(inputs: SweepInputs, items: Sequence[tuple[int, Sequence[dict]
 
 
 def score_chunk(inputs: SweepInputs, sensor_masks: Sequence[int]) -> list[tuple]:
-    """Score every design of the given sensor sets: rows in :data:`ROW_FIELDS` order."""
+    """Score every design of the given sensor sets: rows in :data:`ROW_FIELDS` order
+    (``ROW_FIELDS`` names the store's columns of a scored design)."""
     import json
 
     space = inputs.space

@@ -9,7 +9,7 @@ of libraries and sort sensor set by sensor set (docs/explore.md).
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from ..scenario import Scenario
@@ -68,11 +68,9 @@ class DesignSpace:
         return (",".join(c.name for c in self.sensors_of(s)) + ":"
                 + ",".join(map(str, self.actuators_of(a))))
 
-    def chunks(self, size: int) -> Iterator[tuple[int, tuple[int, ...]]]:
-        """Sensor masks in fixed groups of ``size`` (the unit of work), numbered from 0."""
-        masks = self.sensor_masks()
-        for k in range(0, len(masks), size):
-            yield k // size, tuple(masks[k:k + size])
+    @property
+    def n_sensor_sets(self) -> int:
+        return len(self.sensor_masks())
 
     def identity(self) -> dict:
         return {"sensors": list(self.sensor_names), "actuators": list(self.actuators),

@@ -1,8 +1,9 @@
 """The sweep's store: ``DIR/designs.sqlite``, written only by the driver (docs/explore.md).
 
-Tables: ``designs`` (one row per scored design, the documented columns), ``chunks`` (the
-units of work already stored: a chunk's rows and its mark commit in one transaction, so a
-killed sweep loses at most the chunks in flight and never leaves half of one), and ``run``
+Tables: ``designs`` (one row per scored design, the documented columns), ``sets`` (the
+sensor sets already stored: a finished task's rows and its marks commit in one
+transaction, so a killed sweep loses at most the tasks in flight and never leaves half of
+one), and ``run``
 (key → JSON value: the sweep's identity, then the front's normalisation and hypervolume).
 """
 
@@ -96,7 +97,8 @@ class Store:
         cols = ", ".join(f"{k} {v}" for k, v in DESIGN_COLUMNS.items())
         conn.execute("BEGIN")
         conn.execute(f"CREATE TABLE designs ({cols})")
-        conn.execute("CREATE TABLE chunks (chunk INTEGER PRIMARY KEY, designs INTEGER NOT NULL)")
+        conn.execute("CREATE TABLE sets (sensor_mask INTEGER PRIMARY KEY, "
+                     "designs INTEGER NOT NULL)")
         conn.execute("CREATE TABLE run (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
         conn.executemany("INSERT INTO run VALUES (?, ?)",
                          [(k, json.dumps(v)) for k, v in identity.items()])
@@ -119,17 +121,19 @@ class Store:
                                  "--out or the same options")
 
     # -- writing ----------------------------------------------------------------------
-    def done_chunks(self) -> set[int]:
-        return {r[0] for r in self.conn.execute("SELECT chunk FROM chunks")}
+    def done_sets(self) -> set[int]:
+        """Sensor masks whose designs are all stored."""
+        return {r[0] for r in self.conn.execute("SELECT sensor_mask FROM sets")}
 
-    def add_chunk(self, chunk: int, rows: Sequence[tuple]) -> None:
-        """Store a finished chunk's design rows and its mark, in one transaction."""
+    def add_sets(self, counts: Mapping[int, int], rows: Sequence[tuple]) -> None:
+        """Store finished sensor sets' design rows and their marks (sensor mask → designs),
+        in one transaction."""
         marks = ", ".join("?" * len(_SCORED))
         conn = self.conn
         conn.execute("BEGIN IMMEDIATE")
         try:
             conn.executemany(f"INSERT INTO designs ({', '.join(_SCORED)}) VALUES ({marks})", rows)
-            conn.execute("INSERT INTO chunks VALUES (?, ?)", (chunk, len(rows)))
+            conn.executemany("INSERT INTO sets VALUES (?, ?)", list(counts.items()))
             conn.execute("COMMIT")
         except BaseException:
             conn.execute("ROLLBACK")

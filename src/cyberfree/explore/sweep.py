@@ -39,7 +39,10 @@ FRESH_SEED_OFFSET = 1
 #: front tables per hardware task
 _BUILD_CHUNK = 8
 
-Progress = Callable[[str, int, int], None]
+#: ``progress(phase, done, total[, note])``
+Progress = Callable[..., None]
+#: without --search, larger spaces are refused (they take hours; search them instead)
+MAX_EXHAUSTIVE = 200_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,6 +59,7 @@ class ExploreResult:
     baselines: dict = field(repr=False)
     seconds: float
     files: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)  # e.g. the search's hypervolume history
 
     @property
     def hypervolume(self) -> float:
@@ -63,7 +67,7 @@ class ExploreResult:
 
     def summary(self) -> dict:
         return {"designs": self.designs, "evaluated": self.evaluated, "front": self.groups,
-                "hypervolume": self.hypervolume, "seconds": self.seconds}
+                "hypervolume": self.hypervolume, "seconds": self.seconds, **self.extra}
 
 
 def _policy_hash(policy: RasterPolicy) -> str:
@@ -92,7 +96,7 @@ def _version() -> str:
         return "unknown"
 
 
-def _front_columns(objectives: Sequence[str]) -> list[str]:
+def front_columns(objectives: Sequence[str]) -> list[str]:
     return [OBJECTIVES[o][0] for o in objectives]
 
 
@@ -103,7 +107,7 @@ def front_of_store(store: Store, objectives: Sequence[str]) -> tuple[Front, dict
     cols = store.columns(names)
     cols["n_sensors + n_actuators"] = cols["n_sensors"] + cols["n_actuators"]
     values = np.column_stack([np.asarray(cols[c], dtype=float)
-                              for c in _front_columns(objectives)])
+                              for c in front_columns(objectives)])
     return pareto_front(cols["id"], values, cols["n_sensors + n_actuators"], objectives), cols
 
 
@@ -136,19 +140,35 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
             max_actuators: int | None = None, objectives: str | Sequence[str] | None = None,
             workers: int | None = None, scheduler: str | None = None,
             reference: RasterPolicy | None = None, hardware: bool = True,
-            page: bool = True, progress: Progress | None = None) -> ExploreResult:
+            page: bool = True, progress: Progress | None = None, search: str | None = None,
+            budget: int | None = None, search_seed: int = 0,
+            max_exhaustive: int = MAX_EXHAUSTIVE) -> ExploreResult:
     """Score every design of ``scn``'s space into ``out/designs.sqlite`` and rank its front.
 
     Paper Alg. 2 (one pass) of ``reference`` (default: Algorithm 1's final policy) onto
     every sensor subset, each actuator subset's table scored on the same seeded starts;
     Dask engine (``workers`` local processes, or ``scheduler``); resumable store; exact
     front over ``objectives`` with hypervolume; front re-scored on a fresh seed and its
-    hardware built. Everything is validated before anything is written.
+    hardware built. With ``search`` (``"nsga2"``), sensor sets are searched instead of
+    enumerated until ``budget`` designs are stored (:mod:`cyberfree.explore.search`);
+    without it a space larger than ``max_exhaustive`` designs is refused. Everything is
+    validated before anything is written.
     """
     t0 = time.perf_counter()
     space = design_space(scn, sensors, actuators, max_sensors=max_sensors,
                          max_actuators=max_actuators)
     objs = parse_objectives(objectives)
+    if search is None:
+        if space.size > max_exhaustive:
+            raise SensorError(f"the space has {space.size:,} designs, more than --max-exhaustive "
+                              f"{max_exhaustive:,}; search it instead (--search nsga2 --budget "
+                              "N) or bound it (--max-sensors, --max-actuators)")
+    else:
+        from .search import check_search
+
+        check_search(space, search, budget)
+        if isinstance(search_seed, bool) or not isinstance(search_seed, int | np.integer):
+            raise SensorError(f"--search-seed must be an integer; got {search_seed!r}")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SensorError(f"--out {out}: exists and is not a directory")
@@ -165,7 +185,8 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
         store = Store.open(out, identity)
         try:
             result = _sweep(store, scn, space, objs, reference, out, get_client,
-                            hardware=hardware, page=page, progress=progress, t0=t0)
+                            hardware=hardware, page=page, progress=progress, t0=t0,
+                            search=search, budget=budget, search_seed=int(search_seed))
         finally:
             store.close()
     return result
@@ -173,36 +194,79 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
 
 def _sweep(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
            reference: RasterPolicy, out: Path, get_client, *, hardware: bool, page: bool,
-           progress: Progress | None, t0: float) -> ExploreResult:
+           progress: Progress | None, t0: float, search: str | None = None,
+           budget: int | None = None, search_seed: int = 0) -> ExploreResult:
     store.set_run({"version": _version(), "scenario_toml": scn.to_toml()})
     _save_inputs(out, scn, reference)
     inputs = SweepInputs(scn, space, reference, ideal_reference(scn, "mpc"),
                          scn.montecarlo.n_eval, scn.seeds.eval)
-    finished = store.done_chunks()
-    chunks = [c for c in space.chunks(CHUNK_SENSOR_SETS) if c[0] not in finished]
-    done, total, evaluated = store.count(), space.size, 0
+    if search is not None:
+        return _search(store, scn, space, objs, inputs, out, get_client, hardware=hardware,
+                       page=page, progress=progress, t0=t0, algorithm=search, budget=budget,
+                       seed=search_seed)
+    finished = store.done_sets()
+    pending = [m for m in space.sensor_masks() if m not in finished]
+    chunks = [tuple(pending[k:k + CHUNK_SENSOR_SETS])
+              for k in range(0, len(pending), CHUNK_SENSOR_SETS)]
+    done, total = store.count(), space.size
     if progress:
         progress("designs", done, total)
 
-    def stored(item, rows):
-        nonlocal done, evaluated
-        store.add_chunk(item[0], rows)
+    def stored(masks, rows):
+        nonlocal done
+        store_rows(store, space, masks, rows)
         done += len(rows)
-        evaluated += len(rows)
         if progress:
             progress("designs", done, total)
 
     if chunks:
-        run_tasks(get_client(), _score_item, inputs, chunks, stored)
+        run_tasks(get_client(), score_chunk, inputs, chunks, stored)
+    evaluated = done - (total - len(pending) * len(space.actuator_masks()))
+    return finish(store, scn, space, objs, inputs, out, get_client, evaluated=evaluated,
+                  hardware=hardware, page=page, progress=progress, t0=t0)
+
+
+def _search(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
+            inputs: SweepInputs, out: Path, get_client, *, hardware: bool, page: bool,
+            progress: Progress | None, t0: float, algorithm: str, budget: int, seed: int
+            ) -> ExploreResult:
+    from .search import hypervolume_history, search_designs
+
+    history, scored = search_designs(store, scn, space, objs, inputs, get_client,
+                                     algorithm=algorithm, budget=budget, seed=seed,
+                                     progress=progress)
+
+    def extra(front: Front) -> dict:
+        return {"search": {"algorithm": algorithm, "budget": budget, "seed": seed,
+                           "generations": len(history),
+                           "visited": history[-1]["designs"] if history else 0},
+                "hypervolume_history": hypervolume_history(history, front)}
+
+    return finish(store, scn, space, objs, inputs, out, get_client, evaluated=scored,
+                  hardware=hardware, page=page, progress=progress, t0=t0, extra=extra)
+
+
+def store_rows(store: Store, space: DesignSpace, masks: Sequence[int], rows: Sequence[tuple]
+               ) -> None:
+    """Store a finished task: its sensor sets' rows and marks, in one transaction."""
+    per_set = len(space.actuator_masks())
+    store.add_sets({int(m): per_set for m in masks}, rows)
+
+
+def finish(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
+           inputs: SweepInputs, out: Path, get_client, *, evaluated: int, hardware: bool,
+           page: bool, progress: Progress | None, t0: float,
+           extra: Callable[[Front], dict] | None = None) -> ExploreResult:
+    """Rank the front of every stored design; re-score and build it; write the reports.
+
+    ``extra(front)`` adds keys to ``front.json``, the run record and the ``--json`` summary
+    (the search's hypervolume history, which needs the final front's normalisation).
+    """
     front, cols = front_of_store(store, objs)
     _finish_front(store, front, cols, space, scn, inputs, get_client, hardware=hardware,
                   out=out, progress=progress)
     return _report(store, scn, space, objs, front, cols, out, evaluated,
-                   time.perf_counter() - t0, page=page)
-
-
-def _score_item(inputs: SweepInputs, item: tuple[int, tuple[int, ...]]) -> list[tuple]:
-    return score_chunk(inputs, item[1])
+                   time.perf_counter() - t0, page=page, more_keys=extra)
 
 
 class _lazy_engine:
@@ -341,8 +405,8 @@ def _write_hardware(directory: Path, label: str, res: dict) -> None:
 
 
 def _report(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str], front: Front,
-            cols: dict, out: Path, evaluated: int, seconds: float, *, page: bool
-            ) -> ExploreResult:
+            cols: dict, out: Path, evaluated: int, seconds: float, *, page: bool,
+            more_keys: Callable[[Front], dict] | None = None) -> ExploreResult:
     """Front groups, named designs and baselines into front.json, the page and the figure."""
     from ..io import write_json
 
@@ -386,11 +450,13 @@ def _report(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str]
                    "objectives": list(objs), "front_groups": len(groups),
                    "front_designs": int(front.on_front.sum())})
     files = {"store": out / STORE_FILE}
+    more = more_keys(front) if more_keys is not None else {}
+    store.set_run(more)
     files["front"] = write_json(out / "front.json", {
         "objectives": list(objs), "designs": int(len(ids)),
         "front_designs": int(front.on_front.sum()), "hypervolume": front.hypervolume,
         "normalisation": norm, "fresh_seed": scn.seeds.eval + FRESH_SEED_OFFSET,
-        "named": named, "baselines": baselines, "groups": groups})
+        "named": named, "baselines": baselines, **more, "groups": groups})
     if page:
         from ..figures.common import save_figure
         from ..figures.explore import front_figure
@@ -403,7 +469,7 @@ def _report(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str]
                                    named, baselines, front_rows, store_dir=out)
     return ExploreResult(out=out, space=space, designs=len(ids), evaluated=evaluated,
                          front=front, groups=groups, named=named, baselines=baselines,
-                         seconds=seconds, files=files)
+                         seconds=seconds, files=files, extra=more)
 
 
 def _num(v: Any) -> float | None:

@@ -3,7 +3,8 @@
 The workload is the foundation's: uniform starts at rest, 250 steps on the paper scenario,
 episode cost accumulated, under the 80 x 120 benchmark raster. The baselines run fewer
 trajectories (they are slow); every figure is trajectory-steps per second.
-Also prints the 1000-rollout discrete-MPC time and the kernel's peak memory.
+Also prints the 1000-rollout discrete-MPC time, the goal-mode projection and sweep-scoring
+throughputs (see benchmarks/README.md) and the kernel's peak memory.
 """
 
 from __future__ import annotations
@@ -85,6 +86,10 @@ def main(n: int = 1_000_000) -> None:
     print(f"per-trajectory Py : {py_rate / 1e6:8.4f} M trajectory-steps/s  "
           f"(kernel is {rate / py_rate:.0f}x faster)")
     print(f"discrete MPC      : 1000 rollouts x {scn.steps} steps in {res.mpc_1000_seconds:.3f} s")
+    print(f"projection (Alg 2): {res.projection_steps_per_s / 1e6:8.1f} M trajectory-steps/s "
+          f"({res.projection_trajectories} goal-mode rollouts)")
+    print(f"sweep scoring     : {res.scoring_steps_per_s / 1e6:8.1f} M trajectory-steps/s "
+          f"({res.scoring_designs} region tables x 1000 starts)")
     print(f"peak memory       : {peak:.0f} MiB (whole process)")
 
 

@@ -37,13 +37,15 @@ def test_raster_fast_path_matches_naive_twin(scn):
         np.testing.assert_allclose(fast.cost[i], J, rtol=1e-12)
 
 
-@pytest.mark.parametrize("Q", [
-    [10.0, 10.0, 0.001, 0.001],  # diagonal: the loop without zero products
-    [[10.0, 1.0, 0.0, 0.0], [1.0, 10.0, 0.0, 0.0], [0.0, 0.0, 0.5, 0.0],
-     [0.0, 0.0, 0.0, 0.5]],  # full: the general quadratic form
+@pytest.mark.parametrize("Q, goal_v", [
+    ([10.0, 10.0, 0.001, 0.001], 0.0),  # diagonal, goal at rest: the specialised loop
+    ([10.0, 10.0, 0.001, 0.001], 0.05),  # a moving goal: the general quadratic form
+    ([[10.0, 1.0, 0.0, 0.0], [1.0, 10.0, 0.0, 0.0], [0.0, 0.0, 0.5, 0.0],
+      [0.0, 0.0, 0.0, 0.5]], 0.0),  # full Q: the general quadratic form
 ])
-def test_raster_fast_path_equals_general_path_bitwise(scn, Q):
-    s = scn.with_changes(cost={"Q": Q})
+def test_raster_fast_path_equals_general_path_bitwise(scn, Q, goal_v):
+    goal = [*scn.goal_state[:2].tolist(), goal_v, -goal_v]
+    s = scn.with_changes(cost={"Q": Q}, goal={"state": goal})
     pol = cf.RasterPolicy(np.arange(35).reshape(5, 7) % 7, s.bounds)
     starts = cf.initial_conditions(s, 131, seed=8)  # two full blocks and a partial one
     starts[:, 2:] = np.random.default_rng(8).uniform(-0.4, 0.4, (131, 2))

@@ -13,6 +13,8 @@ towards ``(x, y)``; ``w = 0`` is σ0 (no actuation). Semi-implicit Euler:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -433,8 +435,8 @@ def _raster_block(xs, ys, vxs, vys, Js, steps, cx, cy, cw, ny, rbox, nxm1, nym1,
 
     Per step, two loops the compiler vectorises (4 lanes per AVX2 instruction): the cells
     of all lanes, then gather and arithmetic together. The state stays in the block's
-    L1-resident arrays. ``diag`` (a diagonal Q) selects a loop whose stage cost skips
-    the products by zero, once per block rather than per step.
+    L1-resident arrays. ``diag`` (a diagonal Q, goal at rest) selects a loop whose stage
+    cost skips the products by zero, once per block rather than per step.
     """
     dt = fpar[F_DT]
     vmax = fpar[F_VMAX]
@@ -452,7 +454,8 @@ def _raster_block(xs, ys, vxs, vys, Js, steps, cx, cy, cw, ny, rbox, nxm1, nym1,
                 ys[lane] = y
                 vxs[lane] = vx
                 vys[lane] = vy
-                Js[lane] += dt * _quad_diag(q0, q1, q2, q3, x - g0, y - g1, vx - g2, vy - g3)
+                # goal at rest (+0): v - 0 is v bit for bit, so the subtraction goes too
+                Js[lane] += dt * _quad_diag(q0, q1, q2, q3, x - g0, y - g1, vx, vy)
     else:
         for _ in range(steps):
             _raster_cell_index(xs, ys, cell, ny, rbox, nxm1, nym1)
@@ -519,7 +522,9 @@ def _rollout_raster(starts, steps, fpar, raster, rbox, acts, goal, Q, P1):
     the same numbers through :func:`_raster_block` (same chunks, blocks and padding)."""
     n = starts.shape[0]
     cx, cy, cw = _raster_cells(raster, acts)
-    diag = _is_diagonal(Q)  # chosen once per call
+    # chosen once per call: a diagonal Q and a goal at rest (+0 velocities), the usual cell
+    diag = (_is_diagonal(Q) and goal[2] == 0.0 and goal[3] == 0.0
+            and math.copysign(1.0, goal[2]) > 0.0 and math.copysign(1.0, goal[3]) > 0.0)
     ny = np.int32(raster.shape[1])
     nxm1 = raster.shape[0] - 1.0
     nym1 = raster.shape[1] - 1.0

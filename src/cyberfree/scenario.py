@@ -309,7 +309,7 @@ def _validate(data: dict[str, Any], source: str) -> Scenario:
         raise ScenarioError(_format_error(err, source)) from None
 
 
-BUILTIN = ("paper",)
+BUILTIN = ("paper", "large")
 
 
 def merge_tables(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:

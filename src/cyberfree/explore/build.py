@@ -17,8 +17,15 @@ __all__ = ["build_chunk", "build_one"]
 
 
 def build_one(sensor_names: Sequence[str], table: Mapping[int, int]) -> dict[str, Any]:
-    """Logic, HDL and tool verdicts of one region table (code → mode)."""
-    from ..hardware import check_hardware, design_from_policy, testbench, to_verilog
+    """Logic, HDL and tool verdicts of one region table (code → mode); a design with more
+    sensors than the logic minimiser takes is recorded as not built, with the reason."""
+    from ..hardware import MAX_SENSORS, check_hardware, design_from_policy, testbench, to_verilog
+
+    if len(sensor_names) > MAX_SENSORS:
+        return {"gates": None, "bench_passed": None, "logic": {}, "literals": None,
+                "terms": None, "verilog": None, "testbench": None,
+                "not_built": f"{len(sensor_names)} sensors: the logic minimiser takes at most "
+                             f"{MAX_SENSORS}"}
 
     codes = sorted(int(c) for c in table)
     modes = sorted({int(m) for m in table.values()} - {0})

@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..metrics import Reference, evaluate, kl_divergence
-from ..policies import RasterPolicy, RegionPolicy, mode_actuators
+from ..metrics import Reference, kl_divergence
+from ..policies import RasterPolicy, mode_actuators
 from ..scenario import Scenario
 from ..sensors import Comparator, region_map, sensor_pairs
 from ..simulate import initial_conditions
@@ -136,23 +136,23 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
     gx, gy = scn.montecarlo.kl_grid
     (x0, x1), (y0, y1) = scn.bounds
     hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
-    cost, final, hist, pair_keys, pair_counts, full = score_tables(
-        starts, sensor_pairs(sensors), modes, direct, node_keys, node_vals, node_shift,
-        pair_slots(n_nodes), np.ascontiguousarray(scn.source_xy), mode_actuators(scn),
-        scn.steps, scn.dt, scn.dynamics.eps, scn.dynamics.vmax, scn.goal_state, scn.Q, scn.P1,
-        hbox, gx, gy)
+    slots = pair_slots(n_nodes)
+    while True:  # more distinct transitions than slots (rare): again with four times as many
+        cost, final, hist, pair_keys, pair_counts, full = score_tables(
+            starts, sensor_pairs(sensors), modes, direct, node_keys, node_vals, node_shift,
+            slots, np.ascontiguousarray(scn.source_xy), mode_actuators(scn), scn.steps,
+            scn.dt, scn.dynamics.eps, scn.dynamics.vmax, scn.goal_state, scn.Q, scn.P1, hbox,
+            gx, gy)
+        if not full.any():
+            break
+        slots *= 4
     goal = scn.goal_state[:2]
     alpha = scn.montecarlo.kl_alpha
     n = len(starts)
     scored = []
     for t, vec in enumerate(vectors):
         table = {int(c): int(m) for c, m in zip(codes, vec, strict=True)}
-        if full[t]:  # more distinct transitions than slots: the slow path
-            ev = evaluate(scn, RegionPolicy(sensors, table), reference=inputs.ideal,
-                          n=inputs.n_eval, seed=inputs.seed)
-            h = float(ev.entropy_nats)
-        else:
-            h = _entropy(k, pair_keys[t], pair_counts[t])
+        h = _entropy(k, pair_keys[t], pair_counts[t])
         c = cost[t]
         scored.append(ScoredTable(
             table=table, entropy_nats=h,

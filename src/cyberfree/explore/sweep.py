@@ -401,7 +401,8 @@ def _write_hardware(directory: Path, label: str, res: dict) -> None:
         write_text(directory / "cell_logic_tb.v", res["testbench"])
     write_json(directory / "hardware.json",
                {"design": label, "gates": res["gates"], "testbench_passed": res["bench_passed"],
-                "logic": res["logic"], "literals": res["literals"], "terms": res["terms"]})
+                "logic": res["logic"], "literals": res["literals"], "terms": res["terms"],
+                **({"not_built": res["not_built"]} if "not_built" in res else {})})
 
 
 def _report(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str], front: Front,

@@ -135,11 +135,11 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
             fit.append(set_fitness(vals, bin(m).count("1"), objectives))
         return np.asarray(fit)
 
-    def record() -> None:
+    def record(new: list[int]) -> None:
         ids = np.concatenate([np.arange(space.design_id(m, 1), space.design_id(m + 1, 0))
                               for m in visited])
         history.append({"generation": len(history), "designs": len(visited) * per_set,
-                        "ids": ids})
+                        "ids": ids, "sets": list(visited[len(visited) - len(new):])})
         if progress:
             cols = store.columns(names)
             keep = np.isin(cols["id"], ids)
@@ -161,7 +161,7 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
     F = evaluate(first)
     visited.extend(first)
     seen.update(first)
-    record()
+    record(first)
     algo = _algorithm(algorithm, n_var, F.shape[1], pop, seed)
     popu = Population.new("X", X)
     popu.set("F", F)
@@ -184,7 +184,7 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
         F = evaluate(masks)
         visited.extend(masks)
         seen.update(masks)
-        record()
+        record(masks)
         off = Population.new("X", np.array([[bool(m >> k & 1) for k in range(n_var)]
                                             for m in masks]))
         off.set("F", F)
@@ -194,7 +194,8 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
 
 def hypervolume_history(history: list[dict], front: Front) -> list[dict]:
     """Hypervolume of the designs visited after each generation, normalised as the final
-    front is (its ideal 0, nadir 1, reference point 1.1)."""
+    front is (its ideal 0, nadir 1, reference point 1.1), and the sensor sets (masks over
+    the library) each generation added."""
     import moocore
 
     from .front import REFERENCE_POINT
@@ -208,6 +209,6 @@ def hypervolume_history(history: list[dict], front: Front) -> list[dict]:
         pts = pts[np.all(pts < REFERENCE_POINT, axis=1)]
         hv = float(moocore.hypervolume(pts, ref=ref)) if len(pts) else 0.0
         out.append({"generation": h["generation"], "designs": h["designs"],
-                    "hypervolume": hv})
+                    "hypervolume": hv, "sensor_sets": [int(m) for m in h["sets"]]})
     return out
 

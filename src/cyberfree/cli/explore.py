@@ -25,7 +25,7 @@ class _Bar:
         )
 
         self.progress = Progress(
-            TextColumn("{task.description:>10}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("{task.description:>11}"), BarColumn(bar_width=20), MofNCompleteColumn(),
             TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TextColumn("ETA"),
             TimeRemainingColumn(), console=Console(stderr=True), transient=False)
         self.tasks: dict[str, int] = {}

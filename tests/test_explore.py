@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import sqlite3
 import subprocess
 import sys
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from stores import kill_when_stored, run_cli
 
 from cyberfree import paper_scenario
 from cyberfree.cli import main
@@ -187,37 +187,19 @@ def _library_args():
     return ["--sensors", LIBRARY["sensors"], "--actuators", LIBRARY["actuators"]]
 
 
-def _cli(*args, **kw):
-    return subprocess.Popen([str(Path(sys.executable).parent / "cyberfree"), *map(str, args)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
-
-
 def test_kill_9_then_resume_equals_an_uninterrupted_run(files, tmp_path):
-    """15 sensor sets = 2 chunks; kill the whole process group after the first is stored."""
-    sensors = "1/2,1/3,1/5,2/3"
-    ref = tmp_path / "full"
+    """15 sensor sets = 2 tasks; kill the whole process group after the first is stored."""
     args = ["--scenario", files / "small.toml", "--reference", files / "policy.npz",
-            "--sensors", sensors, "--actuators", "1,4", "--workers", "1"]
-    assert _cli("explore", "--out", ref, *args).wait(timeout=600) == 0
+            "--sensors", "1/2,1/3,1/5,2/3", "--actuators", "1,4", "--workers", "1"]
+    assert run_cli(["explore", "--out", tmp_path / "full", *args]) == 0
     out = tmp_path / "killed"
-    proc = _cli("explore", "--out", out, *args, start_new_session=True)
-    deadline = time.time() + 300
-    while time.time() < deadline:
-        try:
-            with sqlite3.connect(out / "designs.sqlite") as conn:
-                if conn.execute("SELECT COUNT(*) FROM sets").fetchone()[0] >= 1:
-                    break
-        except sqlite3.Error:
-            pass
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
+    kill_when_stored(["explore", "--out", out, *args], out, sets=1)
     with sqlite3.connect(out / "designs.sqlite") as conn:
         (n_rows,) = conn.execute("SELECT COUNT(*) FROM designs").fetchone()
         (marked,) = conn.execute("SELECT COALESCE(SUM(designs), 0) FROM sets").fetchone()
-    assert n_rows == marked  # only whole chunks
-    assert _cli("explore", "--out", out, *args).wait(timeout=600) == 0
-    assert rows(out) == rows(ref)
+    assert n_rows == marked  # only whole tasks
+    assert run_cli(["explore", "--out", out, *args]) == 0
+    assert rows(out) == rows(tmp_path / "full")
 
 
 def test_a_scheduler_and_workers_started_here_give_the_same_store(swept, files, tmp_path):

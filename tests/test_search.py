@@ -4,17 +4,13 @@ bad inputs, on a small space (5 comparators x actuators 1, 4: 31 sensor sets x 3
 from __future__ import annotations
 
 import json
-import os
-import signal
 import sqlite3
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from stores import kill_when_stored, run_cli
 
 from cyberfree import paper_scenario
 from cyberfree.cli import main
@@ -73,24 +69,10 @@ def test_search_stores_its_budget_with_a_history(searched):
 
 def test_same_seed_same_store_and_a_killed_search_resumes_to_it(searched, files, tmp_path):
     out, _ = searched
-    cli = str(Path(sys.executable).parent / "cyberfree")
     killed = tmp_path / "killed"
-    cmd = [cli, *args(files, killed, "--search", "nsga2", "--budget", BUDGET,
-                      "--search-seed", 3)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    deadline = time.time() + 300
-    while time.time() < deadline:
-        try:
-            with sqlite3.connect(killed / "designs.sqlite") as conn:
-                if conn.execute("SELECT COUNT(*) FROM sets").fetchone()[0] >= 7:
-                    break
-        except sqlite3.Error:
-            pass
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
-    assert subprocess.run(cmd, capture_output=True).returncode == 0
+    cmd = args(files, killed, "--search", "nsga2", "--budget", BUDGET, "--search-seed", 3)
+    kill_when_stored(cmd, killed, sets=7)
+    assert run_cli(cmd) == 0
     assert rows(killed) == rows(out)
 
 

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-BLOCK = 64  # lanes advanced in lockstep (64 measured fastest here: 32 and 16 are 1-20 % slower)
+BLOCK = 64  # lanes in lockstep (64 measured fastest: 16, 32, 128 and 256 are 1-20 % slower)
 N_CHUNKS = 64  # fixed work partition: results never depend on the thread count
 
 # Policy tags (``ipar[I_BASE]``)
@@ -431,7 +431,8 @@ def _lane_step(x, y, vx, vy, tx, ty, tw, dt, vmax, eps2):
 @njit(cache=True, inline="always")
 def _raster_block(xs, ys, vxs, vys, Js, steps, cx, cy, cw, ny, rbox, nxm1, nym1, fpar, goal,
                   Q, diag, cell):
-    """Advance one full block of lanes for ``steps`` steps under a raster policy.
+    """Advance one full block of lanes for ``steps`` steps under a raster policy (the same
+    numbers as :func:`_fixed_lookup_block`).
 
     Per step, two loops the compiler vectorises (4 lanes per AVX2 instruction): the cells
     of all lanes, then gather and arithmetic together. The state stays in the block's

@@ -231,3 +231,18 @@ def test_a_scheduler_and_workers_started_here_give_the_same_store(swept, files, 
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def _numba_threads():
+    import numba
+
+    return numba.get_num_threads()
+
+
+def test_local_workers_run_the_kernels_on_one_thread_each():
+    """Workers are the parallel part; a kernel that also spread over every core would
+    oversubscribe the machine."""
+    from cyberfree.explore.engine import engine
+
+    with engine(workers=1) as client:
+        assert set(client.run(_numba_threads).values()) == {1}

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-__all__ = ["EngineError", "engine", "run_tasks", "CONNECT_TIMEOUT"]
+__all__ = ["EngineError", "LazyEngine", "engine", "run_tasks", "CONNECT_TIMEOUT"]
 
 #: seconds to wait for a given scheduler before calling it unreachable
 CONNECT_TIMEOUT = 5.0
@@ -59,16 +59,31 @@ def engine(workers: int | None = None, scheduler: str | None = None) -> Iterator
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise EngineError(f"--workers must be at least 1; got {n}")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           scheduler_port=0, dashboard_address=":0",
-                           silence_logs=logging.ERROR,
-                           env=dict(_WORKER_ENV))
+    with _environment(_WORKER_ENV):  # inherited at spawn, before the worker imports numba
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               scheduler_port=0, dashboard_address=":0",
+                               silence_logs=logging.ERROR, env=dict(_WORKER_ENV))
     client = Client(cluster)
     try:
         yield client
     finally:
         client.close()
         cluster.close()
+
+
+@contextmanager
+def _environment(values: dict[str, str]) -> Iterator[None]:
+    """``os.environ`` with ``values`` set, restored afterwards."""
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def run_tasks(client: Any, fn: Callable, shared: Any, items: Sequence[Any],
@@ -88,6 +103,28 @@ def run_tasks(client: Any, fn: Callable, shared: Any, items: Sequence[Any],
         client.cancel(list(futures))
 
 
-def local_map(fn: Callable, shared: Any, items: Iterable[Any]) -> list[Any]:
-    """``fn(shared, item)`` for each item in this process (small jobs, tests)."""
-    return [fn(shared, item) for item in items]
+class LazyEngine:
+    """:func:`engine` started only when some work needs it (a finished store needs none);
+    a given scheduler is reached at once, so an unreachable one fails before anything is
+    written. ``with LazyEngine(...) as get_client:`` gives the function that starts it."""
+
+    def __init__(self, workers: int | None, scheduler: str | None):
+        self.workers, self.scheduler = workers, scheduler
+        self._cm = None
+        self._client = None
+
+    def __enter__(self):
+        if self.scheduler is not None:  # an unreachable scheduler is an error at once
+            self._get()
+        return self._get
+
+    def _get(self):
+        if self._client is None:
+            self._cm = engine(self.workers, self.scheduler)
+            self._client = self._cm.__enter__()
+        return self._client
+
+    def __exit__(self, *exc):
+        if self._cm is not None:
+            self._cm.__exit__(*exc)
+        return False

@@ -8,6 +8,7 @@ import numpy as np
 
 from .controllers import MPC, ContinuousMPC
 from .metrics import evaluate, ideal_evaluation, ideal_reference
+from .noise import noise_of
 from .policies import FixedMode, Policy
 from .scenario import Scenario
 from .simulate import rollout
@@ -45,6 +46,8 @@ def evaluate_controller(scn: Scenario, controller: str, *, n: int | None = None,
     The zero policy and the discrete MPC are compared with the discrete MPC, the
     continuous MPC with itself (so the ideal's KL to itself is 0).
     """
+    from .robust import noise_notes
+
     policy = controller_policy(controller)
     ref_name = "mpc-continuous" if controller == "mpc-continuous" else "mpc"
     if controller == ref_name:
@@ -55,6 +58,10 @@ def evaluate_controller(scn: Scenario, controller: str, *, n: int | None = None,
     summary = {"controller": controller, "n": ev.n, "mean_cost": ev.mean_cost,
                "mean_final_distance": ev.mean_final_distance, "kl_nats": ev.kl_nats,
                "entropy_nats": ev.entropy_nats}
+    noise = noise_of(scn)
+    if not noise.quiet:  # a quiet scenario prints what it always printed
+        summary["noise"] = noise.to_dict()
+        summary["notes"] = noise_notes(scn, ideal=True)
     if out is not None:
         from .figures import plot_trajectories, save_figure
         from .io import write_json

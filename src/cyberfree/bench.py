@@ -9,14 +9,14 @@ import numba
 import numpy as np
 
 from .controllers import MPC
-from .policies import RasterPolicy
+from .policies import RasterPolicy, RegionPolicy
 from .scenario import Scenario, paper_scenario
 from .sensors import parse_sensors, region_codes, region_map
 from .simulate import initial_conditions, rollout
 from .synthesis.projection import candidate_modes, mode_rollouts, stratified_starts
 
-__all__ = ["BenchResult", "bench_raster", "bench_projection", "bench_scoring", "benchmark_policy",
-           "run_bench"]
+__all__ = ["BenchResult", "bench_raster", "bench_projection", "bench_region", "bench_scoring",
+           "benchmark_policy", "benchmark_region_policy", "run_bench"]
 
 
 def benchmark_policy(scn: Scenario, shape: tuple[int, int] = (80, 120)) -> RasterPolicy:
@@ -34,6 +34,8 @@ class BenchResult:
     rollouts (every start of every region once per mode; the steps counted are those taken
     before reaching the goal). ``scoring_*``: the sweep's closed-loop scoring of many region
     tables over the same evaluation starts, with histogram and transition counts.
+    ``region_*``: the benchmark region design (:func:`benchmark_region_policy`), fixed
+    horizon, noiseless, with diffusion, and with diffusion and sensor noise.
     """
 
     rollout_steps_per_s: float
@@ -48,6 +50,10 @@ class BenchResult:
     scoring_steps_per_s: float = 0.0
     scoring_designs: int = 0
     scoring_seconds: float = 0.0
+    region_steps_per_s: float = 0.0
+    region_diffusion_steps_per_s: float = 0.0
+    region_noisy_steps_per_s: float = 0.0
+    region_trajectories: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -111,6 +117,33 @@ def bench_scoring(scn: Scenario, repeats: int = 3) -> tuple[float, int, int]:
     return best, len(vectors), len(vectors) * len(starts) * scn.steps
 
 
+def benchmark_region_policy(scn: Scenario) -> RegionPolicy:
+    """The benchmark region design: the ``high`` sensors, code c → mode c mod 7."""
+    sensors = parse_sensors("high", scn)
+    return RegionPolicy(sensors, {c: c % (scn.n_sources + 1) for c in range(1 << len(sensors))})
+
+
+#: the noisy world of the region benchmark: diffusion D and sensor log-noise s
+BENCH_DIFFUSION = 0.01
+BENCH_SENSOR = 0.2
+
+
+def bench_region(scn: Scenario, n: int, repeats: int = 3) -> tuple[float, float, float]:
+    """Seconds of the best call for ``n`` trajectories under the benchmark region design:
+    noiseless, with diffusion, with diffusion and sensor noise."""
+    from .noise import with_noise
+
+    policy = benchmark_region_policy(scn)
+    starts = initial_conditions(scn, n, 0)
+    out = []
+    for world in (scn, with_noise(scn, diffusion=BENCH_DIFFUSION),
+                  with_noise(scn, diffusion=BENCH_DIFFUSION, sensor=BENCH_SENSOR)):
+        plan = policy.plan(world)
+        rollout(world, plan, starts[: min(n, 64)])  # warm-up
+        out.append(_best_of(lambda w=world, p=plan: rollout(w, p, starts), repeats))
+    return out[0], out[1], out[2]
+
+
 def run_bench(n: int = 1_000_000, repeats: int = 3, scn: Scenario | None = None) -> BenchResult:
     """Throughputs (trajectory-steps/s) of the raster, projection and scoring workloads, and
     the 1000-rollout discrete-MPC time."""
@@ -121,8 +154,14 @@ def run_bench(n: int = 1_000_000, repeats: int = 3, scn: Scenario | None = None)
     mpc = _best_of(lambda: rollout(scn, MPC(), starts), repeats)
     p_best, p_traj, p_steps = bench_projection(scn, repeats)
     s_best, s_designs, s_steps = bench_scoring(scn, repeats)
+    n_region = max(1, n // 5)
+    r_quiet, r_diff, r_noisy = bench_region(scn, n_region, repeats)
+    region = n_region * scn.steps
     return BenchResult(rollout_steps_per_s=n * scn.steps / best, threads=numba.get_num_threads(),
                        trajectories=n, steps=scn.steps, best_seconds=best, mpc_1000_seconds=mpc,
                        projection_steps_per_s=p_steps / p_best, projection_trajectories=p_traj,
                        projection_seconds=p_best, scoring_steps_per_s=s_steps / s_best,
-                       scoring_designs=s_designs, scoring_seconds=s_best)
+                       scoring_designs=s_designs, scoring_seconds=s_best,
+                       region_steps_per_s=region / r_quiet,
+                       region_diffusion_steps_per_s=region / r_diff,
+                       region_noisy_steps_per_s=region / r_noisy, region_trajectories=n_region)

@@ -18,6 +18,8 @@ from .scenario import Scenario
 __all__ = ["OutputDirError", "Reproduction", "run_reproduction", "MARKER"]
 
 MARKER = ".cyberfree-reproduction"
+#: rollouts per policy and noise level of the noisy-world section (a time budget)
+NOISE_ROLLOUTS = 300
 
 
 class OutputDirError(ValueError):
@@ -130,7 +132,7 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
     metrics: dict = {"scenario": scn.name, "fingerprint": scn.fingerprint}
     figures: dict[str, list[Path]] = {}
     fig_dir = work / "figures"
-    progress = _Progress(echo, 4)
+    progress = _Progress(echo, 5)
 
     def timed(name: str, fn, *args, **kwargs):
         t = time.perf_counter()
@@ -160,6 +162,14 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
     metrics["sensing_first"], figs = timed(
         "sensing_first", sensing_first.run_stage, scn, fig_dir, work / "hardware", progress,
         actuation_first_metrics=metrics["projections"], **({"max_sweeps": 2} if quick else {}))
+    figures |= figs
+
+    progress.start("a noisy world: robustness curves and broken actuators")
+    from .stages import noise as noise_stage
+
+    metrics["noise"], figs = timed(
+        "noise", noise_stage.run_stage, scn, af_result.final, metrics["projections"], fig_dir,
+        progress, n=min(scn.montecarlo.n_eval, 100 if quick else NOISE_ROLLOUTS))
     figures |= figs
 
     for section in ("actuation_first", "sensors", "projections", "sensing_first"):

@@ -143,6 +143,34 @@ class Seeds(_Section):
     projection: Seed
     chattering: Seed
     sensing_first: Seed
+    noise: Seed | None = None  # the [noise] table's generator (0 when absent)
+
+    def model_dump(self, **kwargs: Any) -> dict[str, Any]:
+        """The values; an absent noise seed is left out (as in the file)."""
+        data = super().model_dump(**kwargs)
+        if data.get("noise", 0) is None:
+            del data["noise"]
+        return data
+
+
+#: bound of a noise level (diffusion coefficient, sensor log-noise)
+MAX_NOISE = 1e6
+
+
+class Noise(_Section):
+    """The optional noisy world (docs/method.md §1.1): translational diffusion D, receptor
+    log-noise s on every concentration, and broken actuators (1-based source ids)."""
+
+    diffusion: Annotated[float, Field(ge=0, le=MAX_NOISE, allow_inf_nan=False)] = 0.0
+    sensor: Annotated[float, Field(ge=0, le=MAX_NOISE, allow_inf_nan=False)] = 0.0
+    fail: list[Annotated[int, Field(ge=1)]] = Field(default_factory=list)
+
+    @field_validator("fail")
+    @classmethod
+    def _distinct(cls, value: list[int]) -> list[int]:
+        if len(set(value)) != len(value):
+            raise ValueError(f"must list each actuator once; got {value}")
+        return value
 
 
 class Scenario(_Section):
@@ -161,9 +189,13 @@ class Scenario(_Section):
     mpc: MPC
     montecarlo: MonteCarlo
     seeds: Seeds
+    noise: Noise | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
+        if self.noise is not None and self.noise.fail and max(self.noise.fail) > self.n_sources:
+            raise ValueError(f"noise.fail: actuator {max(self.noise.fail)} does not exist; "
+                             f"actuators are 1..{self.n_sources}")
         (x0, x1), (y0, y1) = self.workspace.x, self.workspace.y
         gx, gy = self.goal.state[:2]
         if not (x0 <= gx <= x1 and y0 <= gy <= y1):
@@ -249,6 +281,16 @@ class Scenario(_Section):
         blob = json.dumps(self.model_dump(), sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
+    def model_dump(self, **kwargs: Any) -> dict[str, Any]:
+        """Every value, without the optional noise table and seed when absent (as in the
+        file): a noiseless scenario keeps the fingerprint, caches and TOML it had before."""
+        data = super().model_dump(**kwargs)
+        if data.get("noise", 0) is None:
+            del data["noise"]
+        if isinstance(data.get("seeds"), dict) and data["seeds"].get("noise", 0) is None:
+            del data["seeds"]["noise"]
+        return data
+
     def with_changes(self, **sections: dict[str, Any]) -> Scenario:
         """A copy with some section fields replaced, validated again.
 
@@ -257,7 +299,7 @@ class Scenario(_Section):
         data = self.model_dump()
         for section, values in sections.items():
             if isinstance(values, dict):
-                data[section] = {**data[section], **values}
+                data[section] = {**(data.get(section) or {}), **values}
             else:
                 data[section] = values
         return _validate(data, source=f"{self.name} (modified)")

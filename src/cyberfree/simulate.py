@@ -15,6 +15,7 @@ import numpy as np
 
 from . import kernels as K
 from .memory import check_memory, rollout_bytes
+from .noise import noise_of, physical_actuators
 from .policies import Plan, Policy, mode_actuators
 from .scenario import Scenario
 from .sensors import Comparator, sensor_pairs
@@ -117,8 +118,12 @@ def rollout(
     goal_delta: float | None = None,
     penalty: float = 100.0,
     inside: tuple[Sequence[Comparator], np.ndarray, np.ndarray] | None = None,
+    first_index: int = 0,
+    noise_index: np.ndarray | None = None,
 ) -> RolloutResult:
     """Simulate ``policy`` from every row of ``starts`` (n, 4) in one compiled call.
+
+    The scenario's noise (docs/method.md §1.1) applies; a quiet one runs the noiseless kernel.
 
     Parameters
     ----------
@@ -133,6 +138,10 @@ def rollout(
         by the policy elsewhere. A target is a discrete mode (integer array (n,): the inner
         loop of Algorithm 2, batched) or a source location (array (n, 2): candidate
         locations of a region in sensing first, docs/method.md §10.1).
+    first_index : the global index of ``starts[0]`` in the noisy world (trajectory i draws
+        its noise as ``first_index + i``), so a batch split gives the numbers of one call.
+    noise_index : the index each trajectory draws its noise as, (n,) (overrides
+        ``first_index``): rows that repeat a start with another held mode may share its noise.
     """
     plan = policy if isinstance(policy, Plan) else policy.plan(scn)
     starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 4))
@@ -167,11 +176,27 @@ def rollout(
     else:
         traj = np.empty((0, 1, 4))
         traj_act = np.empty((0, 1), np.int32)
-    cost, final, taken = K.rollout(
-        starts, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table,
-        args["src"], plan.osens, oinside, np.ascontiguousarray(plan.acts),
-        plan.cands,
-        hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act)
+    noise = noise_of(scn)
+    acts = np.ascontiguousarray(plan.acts)
+    if noise.quiet:
+        cost, final, taken = K.rollout(
+            starts, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table,
+            args["src"], plan.osens, oinside, acts,
+            plan.cands,
+            hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act)
+    else:
+        from .noise_kernels import rollout_noisy
+
+        npar = np.array([noise.step_sigma(scn.dt), noise.sensor])
+        nidx = (np.arange(n, dtype=np.int64) + int(first_index) if noise_index is None
+                else np.ascontiguousarray(noise_index, dtype=np.int64))
+        if nidx.shape != (n,) or (n and nidx.min() < 0):
+            raise ValueError(f"noise_index must hold one index >= 0 per start ({n})")
+        cost, final, taken = rollout_noisy(
+            starts, nidx, np.uint64(noise.seed), npar, args["ipar"],
+            args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table, args["src"],
+            plan.osens, oinside, acts, physical_actuators(scn, acts, noise.fail), plan.cands,
+            hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act)
     return RolloutResult(
         cost=cost, final=final, steps_taken=taken,
         histogram=hist.sum(axis=0) if histogram is not None else None,

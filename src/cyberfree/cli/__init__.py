@@ -18,6 +18,7 @@ from ._common import (
     scenario_option,
     user_errors,
 )
+from .noise import apply_noise, noise_options
 
 CONTROLLERS = ("zero", "mpc", "mpc-continuous")
 
@@ -88,13 +89,15 @@ def simulate(start, mode, controller, steps, as_json, scenario) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write evaluation.json and figures into this directory.")
+@noise_options
 @scenario_option
 @user_errors
-def evaluate(controller, n, seed, as_json, out, scenario) -> None:
+def evaluate(controller, n, seed, as_json, out, diffusion, sensor_noise, fail, noise_seed,
+             scenario) -> None:
     """Evaluate a controller over seeded Monte-Carlo rollouts (docs/method.md §5.3)."""
     from ..api import evaluate_controller
 
-    scn = load_scenario(scenario)
+    scn = apply_noise(load_scenario(scenario), diffusion, sensor_noise, fail, noise_seed)
     if n is not None and n <= 0:
         raise InputError(f"--n must be a positive count; got {n}")
     if seed is not None and seed < 0:
@@ -132,6 +135,10 @@ def bench(n, repeats, as_json) -> None:
                    f"{res.projection_seconds:.3f} s)")
         click.echo(f"sweep scoring: {res.scoring_steps_per_s / 1e6:.1f} M trajectory-steps/s "
                    f"({res.scoring_designs} designs in {res.scoring_seconds:.3f} s)")
+        click.echo(f"region design ({res.region_trajectories} trajectories): "
+                   f"{res.region_steps_per_s / 1e6:.1f} M trajectory-steps/s noiseless, "
+                   f"{res.region_diffusion_steps_per_s / 1e6:.1f} M with diffusion, "
+                   f"{res.region_noisy_steps_per_s / 1e6:.1f} M with diffusion and sensor noise")
 
 
 @main.command()
@@ -168,6 +175,7 @@ def design() -> None:
 from .actuation_first import command as _actuation_first  # noqa: E402
 from .explore import explore_command as _explore  # noqa: E402
 from .explore import export_command as _export  # noqa: E402
+from .noise import score_command as _score  # noqa: E402
 from .scenario import group as _scenario  # noqa: E402
 from .sensing_first import command as _sensing_first  # noqa: E402
 from .sensors import project_command as _project_sensors  # noqa: E402
@@ -176,6 +184,7 @@ from .sensors import sensors_command as _sensors  # noqa: E402
 main.add_command(_sensors)
 main.add_command(_explore)
 main.add_command(_export)
+main.add_command(_score)
 main.add_command(_scenario)
 design.add_command(_actuation_first)
 design.add_command(_project_sensors)

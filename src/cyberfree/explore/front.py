@@ -27,6 +27,7 @@ OBJECTIVES: Mapping[str, tuple[str, str]] = {
     "actuators": ("n_actuators", "actuators"),
     "regions": ("regions", "regions"),
     "parts": ("n_sensors + n_actuators", "parts (sensors + actuators)"),
+    "worst_failure": ("worst_failure", "worst single-failure cost J"),
 }
 DEFAULT_OBJECTIVES = ("entropy", "kl", "cost")
 #: the hypervolume's reference point in every normalised objective

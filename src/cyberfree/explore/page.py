@@ -91,7 +91,8 @@ def write_page(path: Path, scn: Scenario, space: DesignSpace, cols: Mapping[str,
 
     from ..io import write_text
 
-    objs = list(OBJECTIVES)
+    # worst_failure only when the sweep scored it
+    objs = [o for o in OBJECTIVES if o != "worst_failure" or o in front.objectives]
     x0, y0 = front.objectives[0], front.objectives[1]
     ids = np.asarray(cols["id"], dtype=np.int64)
     on = np.asarray(front.on_front, dtype=bool)

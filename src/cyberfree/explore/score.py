@@ -31,7 +31,7 @@ __all__ = ["SweepInputs", "ScoredTable", "project_sensor_set", "score_vectors",
 #: the columns of a scored design, in the order :func:`score_chunk` returns them
 ROW_FIELDS = ("id", "sensors", "actuators", "n_sensors", "n_actuators", "regions",
               "entropy_nats", "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance",
-              "table")
+              "table", "worst_failure")
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,6 +44,7 @@ class SweepInputs:
     ideal: Reference = field(repr=False)
     n_eval: int = 0
     seed: int = 0
+    failures: bool = False  # also score each design with each of its actuators broken
 
     @property
     def starts(self) -> np.ndarray:
@@ -122,6 +123,8 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
                   ) -> list[ScoredTable]:
     """Closed-loop scores of region tables (one mode per code of ``codes``) over the
     inputs' evaluation starts, in one compiled call."""
+    from ..noise import noise_of, physical_actuators
+    from ..noise_kernels import score_tables_noisy
     from ..sweep_kernels import pair_slots, region_index, score_tables
 
     scn = inputs.scenario
@@ -137,12 +140,23 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
     (x0, x1), (y0, y1) = scn.bounds
     hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
     slots = pair_slots(n_nodes)
+    noise = noise_of(scn)
     while True:  # more distinct transitions than slots (rare): again with four times as many
-        cost, final, hist, pair_keys, pair_counts, full = score_tables(
-            starts, sensor_pairs(sensors), modes, direct, node_keys, node_vals, node_shift,
-            slots, np.ascontiguousarray(scn.source_xy), mode_actuators(scn), scn.steps,
-            scn.dt, scn.dynamics.eps, scn.dynamics.vmax, scn.goal_state, scn.Q, scn.P1, hbox,
-            gx, gy)
+        if noise.quiet:
+            cost, final, hist, pair_keys, pair_counts, full = score_tables(
+                starts, sensor_pairs(sensors), modes, direct, node_keys, node_vals,
+                node_shift, slots, np.ascontiguousarray(scn.source_xy), mode_actuators(scn),
+                scn.steps, scn.dt, scn.dynamics.eps, scn.dynamics.vmax, scn.goal_state,
+                scn.Q, scn.P1, hbox, gx, gy)
+        else:  # the noisy world (docs/explore.md): the same scores under the scenario's noise
+            cost, final, hist, pair_keys, pair_counts, full = score_tables_noisy(
+                starts, np.uint64(noise.seed), np.array([noise.step_sigma(scn.dt),
+                                                         noise.sensor]),
+                sensor_pairs(sensors), modes, direct, node_keys, node_vals, node_shift,
+                slots, np.ascontiguousarray(scn.source_xy),
+                physical_actuators(scn, mode_actuators(scn), noise.fail), scn.steps, scn.dt,
+                scn.dynamics.eps, scn.dynamics.vmax, scn.goal_state, scn.Q, scn.P1, hbox,
+                gx, gy)
         if not full.any():
             break
         slots *= 4
@@ -199,13 +213,38 @@ def score_chunk(inputs: SweepInputs, sensor_masks: Sequence[int]) -> list[tuple]
     rows = []
     for s_mask in sensor_masks:
         sensors = space.sensors_of(s_mask)
-        codes, scored, which = score_sensor_set(inputs, sensors, starts)
+        codes, vectors, which = project_sensor_set(inputs, sensors)
+        scored = score_vectors(inputs, sensors, codes, vectors, starts)
+        broken = _failure_costs(inputs, sensors, codes, vectors, starts) \
+            if inputs.failures else None
         names = ",".join(c.name for c in sensors)
         texts = [json.dumps({str(c): m for c, m in s.table.items()}) for s in scored]
         for a_mask, t in which.items():
             s = scored[t]
             acts = space.actuators_of(a_mask)
+            worst = None if broken is None else max(
+                broken.get((t, a), s.mean_cost) for a in acts)
             rows.append((space.design_id(s_mask, a_mask), names, ",".join(map(str, acts)),
                          len(sensors), len(acts), len(codes), s.entropy_nats, s.kl_nats,
-                         s.mean_cost, s.mean_cost_se, s.mean_final_distance, texts[t]))
+                         s.mean_cost, s.mean_cost_se, s.mean_final_distance, texts[t], worst))
     return rows
+
+
+def _failure_costs(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
+                   vectors: Sequence[np.ndarray], starts: np.ndarray
+                   ) -> dict[tuple[int, int], float]:
+    """(table index, actuator) → mean cost with that actuator broken, for every actuator a
+    table uses. A broken actuator exerts no force, as σ0 does, so the table with its mode
+    replaced by σ0 gives the same trajectories; distinct tables run in one call."""
+    keys: list[tuple[int, int]] = []
+    index: dict[bytes, int] = {}
+    tables: list[np.ndarray] = []
+    for t, vec in enumerate(vectors):
+        for a in sorted(set(vec.tolist()) - {0}):
+            v = np.where(vec == a, 0, vec)
+            index.setdefault(v.tobytes(), len(tables))
+            if len(tables) < len(index):
+                tables.append(v)
+            keys.append((t, a, index[v.tobytes()]))
+    scored = score_vectors(inputs, sensors, codes, tables, starts) if tables else []
+    return {(t, a): scored[k].mean_cost for t, a, k in keys}

@@ -42,9 +42,11 @@ DESIGN_COLUMNS = {
     "fresh_kl_nats": "REAL",
     "fresh_entropy_nats": "REAL",
     "fresh_mean_final_distance": "REAL",
+    "worst_failure": "REAL",  # highest mean cost over single-actuator failures (when asked)
 }
 _SCORED = ("id", "sensors", "actuators", "n_sensors", "n_actuators", "regions", "entropy_nats",
-           "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance", "table_json")
+           "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance", "table_json",
+           "worst_failure")
 
 
 class StoreError(ValueError):
@@ -87,6 +89,10 @@ class Store:
             raise StoreError(f"{path}: not a cyberfree explore store") from None
         if identity is not None:
             cls._check_identity(path, identity, stored)
+        have = {r[1] for r in conn.execute("PRAGMA table_info(designs)")}
+        for col, kind in DESIGN_COLUMNS.items():  # a store of an earlier version
+            if col not in have:
+                conn.execute(f"ALTER TABLE designs ADD COLUMN {col} {kind}")
         return cls(path, conn)
 
     @classmethod

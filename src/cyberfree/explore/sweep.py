@@ -27,7 +27,7 @@ from .engine import engine, run_tasks
 from .front import OBJECTIVES, Front, locate, pareto_front, parse_objectives
 from .score import SweepInputs, rescore_chunk, score_chunk
 from .space import DesignSpace, design_space
-from .store import STORE_FILE, Store
+from .store import STORE_FILE, Store, StoreError
 
 __all__ = ["ExploreResult", "explore", "front_of_store", "CHUNK_SENSOR_SETS", "FRESH_SEED_OFFSET"]
 
@@ -103,8 +103,13 @@ def front_columns(objectives: Sequence[str]) -> list[str]:
 def front_of_store(store: Store, objectives: Sequence[str]) -> tuple[Front, dict]:
     """The exact front of every stored design over ``objectives``, and the store's columns."""
     names = ["id", "sensors", "actuators", "n_sensors", "n_actuators", "regions",
-             "entropy_nats", "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance"]
+             "entropy_nats", "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance",
+             "worst_failure"]
     cols = store.columns(names)
+    cols["worst_failure"] = np.asarray(cols["worst_failure"], dtype=float)  # NULL: not asked
+    if "worst_failure" in objectives and np.isnan(cols["worst_failure"]).any():
+        raise StoreError(f"{store.path.parent}: some designs of this store were scored "
+                         "without worst_failure; give another --out to sweep with it")
     cols["n_sensors + n_actuators"] = cols["n_sensors"] + cols["n_actuators"]
     values = np.column_stack([np.asarray(cols[c], dtype=float)
                               for c in front_columns(objectives)])
@@ -198,8 +203,11 @@ def _sweep(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
            budget: int | None = None, search_seed: int = 0) -> ExploreResult:
     store.set_run({"version": _version(), "scenario_toml": scn.to_toml()})
     _save_inputs(out, scn, reference)
+    # failures are scored when asked, and on a store that holds them (so every row does)
+    failures = "worst_failure" in objs or store.conn.execute(
+        "SELECT 1 FROM designs WHERE worst_failure IS NOT NULL LIMIT 1").fetchone() is not None
     inputs = SweepInputs(scn, space, reference, ideal_reference(scn, "mpc"),
-                         scn.montecarlo.n_eval, scn.seeds.eval)
+                         scn.montecarlo.n_eval, scn.seeds.eval, failures=failures)
     if search is not None:
         return _search(store, scn, space, objs, inputs, out, get_client, hardware=hardware,
                        page=page, progress=progress, t0=t0, algorithm=search, budget=budget,

@@ -96,7 +96,7 @@ def report_blocks(rep: Reproduction, scn: Scenario) -> list[tuple]:
                                        f"{format_value(af['chattering']['entropy_nats'])} nats"),
             ("fig", "fig5_actuation_first", "Fig. 5: the iterates of Algorithm 1"),
         ]
-    b += _sensor_blocks(m) + _sensing_blocks(m)
+    b += _sensor_blocks(m) + _sensing_blocks(m) + _noise_blocks(m)
     timing = m.get("timing", {})
     if timing:
         b += [("h", 2, "Timing"), _table([{"stage": k, "seconds": v} for k, v in timing.items()])]
@@ -181,6 +181,44 @@ def _sensing_blocks(m: dict) -> list[tuple]:
                                           "actuator subsets"),
         ("fig", "fig14_sensing_first_designs", "Fig. 14: the continuous policy beside the "
                                                "three projected designs"),
+    ]
+
+
+def _noise_blocks(m: dict) -> list[tuple]:
+    nz = m.get("noise")
+    if not nz:
+        return []
+
+    def rows(kind: str) -> list[dict]:
+        return [{"policy": k, "cost (quiet)": v["cost_quiet"],
+                 "cost (noisiest)": v["cost_noisiest"], "ratio": v["ratio"]}
+                for k, v in nz[f"{kind}_verdicts"].items()]
+
+    d, s = nz["diffusion"], nz["sensor"]
+    fails = [{"design": k, "worst broken actuator": v["worst_failure"],
+              "its mean cost": v["worst_failure_mean_cost"],
+              "cost with each broken (1..n)": ", ".join(format_value(c)
+                                                        for c in v["mean_cost"])}
+             for k, v in nz["failures"].items()]
+    return [
+        ("h", 2, "Beyond the paper: a noisy world"),
+        ("p", f"The paper scores designs in a noiseless world. Here each policy runs on "
+              f"{nz['n']} seeded starts with translational diffusion D "
+              f"({', '.join(map(format_value, d['levels']))}) and, for the sensed designs, "
+              f"receptor noise s ({', '.join(map(format_value, s['levels']))}): each "
+              "concentration reads c·exp(s·ξ) (docs/method.md §1.1). The sensed designs are "
+              "scored as built (their minimised logic decides every code); the discrete MPC "
+              "and Algorithm 1's raster read the state. KL is against the discrete MPC "
+              "under the same noise. The ratio is the cost at the noisiest level over the "
+              "cost in the quiet world: near 1 a design degrades gracefully, large it "
+              "collapses."),
+        ("fig", "noise_diffusion", "Robustness to diffusion: cost, final distance and KL"),
+        _table(rows("diffusion")),
+        ("fig", "noise_sensor", "Robustness to sensor noise: cost, final distance and KL"),
+        _table(rows("sensor")),
+        ("p", "Each sensed design with each single actuator broken (no force; the design "
+              "does not know):"),
+        _table(fails),
     ]
 
 

@@ -279,10 +279,15 @@ def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True
     from ..figures.sensors import design_figure
     from ..hardware import export_design
     from ..io import write_json
+    from ..robust import quiet_fingerprint
 
     out = Path(out)
     metrics = design.metrics(root=out)
     projection = metrics.pop("projection")
+    # where the design was made: ``cyberfree score`` refuses another cell
+    metrics |= {"scenario": design.scenario.name,
+                "scenario_fingerprint": design.scenario.fingerprint,
+                "cell_fingerprint": quiet_fingerprint(design.scenario)}
     for key in ("sensors", "regions", "table", "logic", "logic_by_sensor", "literals", "terms",
                 "gates"):  # design.json states these itself (gate_count, expressions, …)
         metrics.pop(key, None)

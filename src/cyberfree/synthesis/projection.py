@@ -172,8 +172,11 @@ def mode_rollouts(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
     batch = np.tile(starts, (len(modes), 1))
     b_codes = np.tile(start_codes, len(modes))
     b_modes = np.repeat(modes, n)
+    # in a noisy world every mode of a start meets the start's noise: a (start, mode) cost
+    # then does not depend on the other candidates (as in a quiet world)
     return rollout(scn, outside, batch, steps=i_max, goal_delta=delta, penalty=penalty,
-                   inside=(tuple(sensors), b_codes, b_modes))
+                   inside=(tuple(sensors), b_codes, b_modes),
+                   noise_index=np.tile(np.arange(n, dtype=np.int64), len(modes)))
 
 
 def projection_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],

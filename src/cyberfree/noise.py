@@ -1,0 +1,110 @@
+"""The noisy world of a scenario (docs/method.md §1.1): diffusion, sensor noise, broken actuators.
+
+A scenario's optional ``[noise]`` table becomes a :class:`NoiseModel`; :func:`with_noise`
+overrides it for one evaluation (the command-line options). A scenario without the table,
+or with a table of zeros, is the noiseless world and runs the noiseless kernels unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scenario import MAX_NOISE, Scenario, ScenarioError
+
+__all__ = ["NoiseModel", "noise_of", "with_noise", "physical_actuators", "check_level",
+           "parse_fail"]
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Diffusion coefficient D, receptor log-noise s, broken actuators and the seed."""
+
+    diffusion: float = 0.0
+    sensor: float = 0.0
+    fail: tuple[int, ...] = ()
+    seed: int = 0
+
+    @property
+    def quiet(self) -> bool:
+        """Nothing noisy: the noiseless kernels give the numbers, bit for bit."""
+        return self.diffusion == 0.0 and self.sensor == 0.0 and not self.fail
+
+    def step_sigma(self, dt: float) -> float:
+        """Standard deviation of one step's displacement per axis, sqrt(2·D·dt)."""
+        return math.sqrt(2.0 * self.diffusion * dt)
+
+    def to_dict(self) -> dict:
+        return {"diffusion": self.diffusion, "sensor": self.sensor, "fail": list(self.fail),
+                "seed": self.seed}
+
+
+def noise_of(scn: Scenario) -> NoiseModel:
+    """The scenario's noise (quiet without a ``[noise]`` table)."""
+    seed = scn.seeds.noise or 0
+    if scn.noise is None:
+        return NoiseModel(seed=seed)
+    return NoiseModel(float(scn.noise.diffusion), float(scn.noise.sensor),
+                      tuple(int(i) for i in scn.noise.fail), seed)
+
+
+def check_level(value: float, option: str) -> float:
+    """A noise level from the command line: finite, at least 0 (else ValueError naming it)."""
+    value = float(value)
+    if not math.isfinite(value) or value < 0 or value > MAX_NOISE:
+        raise ValueError(f"{option} must be a finite number in [0, {MAX_NOISE:g}]; got {value}")
+    return value
+
+
+def parse_fail(text: str, scn: Scenario, option: str = "--fail") -> tuple[int, ...]:
+    """``"3"`` or ``"1,4"`` → actuator ids, each an existing actuator, each once."""
+    parts = [p.strip() for p in str(text).split(",") if p.strip()]
+    if not parts:
+        raise ValueError(f"{option} must list actuator ids such as 3 or 1,4; got {text!r}")
+    ids = []
+    for p in parts:
+        if not p.isdigit():
+            raise ValueError(f"{option}: {p!r} is not an actuator id (1..{scn.n_sources})")
+        i = int(p)
+        if not 1 <= i <= scn.n_sources:
+            raise ValueError(f"{option}: actuator {i} does not exist; actuators are "
+                             f"1..{scn.n_sources}")
+        ids.append(i)
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"{option} must list each actuator once; got {text!r}")
+    return tuple(ids)
+
+
+def with_noise(scn: Scenario, *, diffusion: float | None = None, sensor: float | None = None,
+               fail: Sequence[int] | None = None, seed: int | None = None) -> Scenario:
+    """``scn`` with some noise values replaced (None keeps the scenario's); validated again.
+
+    Replacing nothing returns ``scn`` itself, so its fingerprint and caches stay.
+    """
+    if diffusion is None and sensor is None and fail is None and seed is None:
+        return scn
+    cur = noise_of(scn)
+    table = {"diffusion": cur.diffusion if diffusion is None else float(diffusion),
+             "sensor": cur.sensor if sensor is None else float(sensor),
+             "fail": list(cur.fail if fail is None else (int(i) for i in fail))}
+    changes: dict = {"noise": table}
+    if seed is not None:
+        changes["seeds"] = {"noise": int(seed)}
+    try:
+        return scn.with_changes(**changes)
+    except ScenarioError as err:
+        raise ValueError(str(err)) from None
+
+
+def physical_actuators(scn: Scenario, acts: np.ndarray, fail: Sequence[int]) -> np.ndarray:
+    """``acts`` as the world applies them: every row attracting to a broken source's
+    position has weight 0 (no force). The policy and any MPC prediction keep ``acts``."""
+    out = np.array(acts, dtype=np.float64, copy=True)
+    xy = scn.source_xy
+    for i in fail:
+        at = (out[:, 0] == xy[i - 1, 0]) & (out[:, 1] == xy[i - 1, 1]) & (out[:, 2] != 0.0)
+        out[at, 2] = 0.0
+    return np.ascontiguousarray(out)

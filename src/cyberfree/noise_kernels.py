@@ -1,0 +1,568 @@
+"""Compiled rollouts in the noisy world (docs/method.md §1.1), and their random numbers.
+
+A separate code path from :mod:`cyberfree.kernels`: a noiseless call never comes here, so
+its loops and numbers are untouched. Noise comes from a counter-based generator: the normal
+pair number ``p`` of trajectory ``i`` at step ``k`` is a pure function of (noise seed, i, k, p)
+(a splitmix64 hash of the counter, then Box-Muller), so results never depend on the thread
+count, the block size, how starts are batched, or which worker runs them.
+
+Per step k, from state s_k: pair 0 is the diffusion displacement (ξx, ξy) added after the
+deterministic step; pairs 1, 2, … are the receptor noises ξ_u of sources 0, 1, … (two
+per pair). A comparator (i, j) reads bit 1 when ``c_i·exp(s·ξ_i) > c_j·exp(s·ξ_j)``,
+``c = 1/max(r, ε)²``; compared as ``log d²_i − s·ξ_i < log d²_j − s·ξ_j``. The log, sine and
+cosine are polynomials here (no libm call), so the lane loops vectorise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, prange, types
+from numba.extending import intrinsic
+
+from .kernels import (
+    BASE_REGION,
+    BLOCK,
+    F_DELTA,
+    F_DT,
+    F_EPS,
+    F_PENALTY,
+    F_VMAX,
+    I_BASE,
+    I_GOALMODE,
+    I_NHOLD,
+    I_OVERRIDE,
+    I_STEPS,
+    N_CHUNKS,
+    _accel,
+    _bin,
+    _choose,
+    _fsign,
+    _quad,
+    _retire_arrived,
+    _step,
+)
+from .sweep_kernels import _block_codes, _count_pair, _node
+
+#: normal pairs reserved per (trajectory, step): diffusion, then ceil(MAX_SOURCES / 2)
+PAIRS_PER_STEP = 17
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_SALT = np.uint64(0xD1B54A32D192ED03)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_ONE = np.uint64(0x3FF0000000000000)  # bits of 1.0
+_MANT = np.uint64(0x000FFFFFFFFFFFFF)
+_MAGIC = np.uint64(0x4330000000000000)  # bits of 2^52
+_LO32 = np.uint64(0xFFFFFFFF)
+_LN2 = math.log(2.0)
+_SQRT2 = math.sqrt(2.0)
+_HALF_PI = math.pi / 2.0
+# noise parameter vector
+N_SIGMA, N_SENSOR = range(2)
+
+__all__ = ["PAIRS_PER_STEP", "block_codes", "block_diffuse", "block_logd", "lane_key",
+           "normal_pair", "normals", "rollout_noisy", "seed_key"]
+
+
+@intrinsic
+def _as_double(typingctx, bits):
+    """The float64 whose bit pattern is the uint64 ``bits`` (a register move)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(types.uint64), codegen
+
+
+@intrinsic
+def _as_bits(typingctx, x):
+    """The bit pattern of the float64 ``x`` as a uint64."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+    return types.uint64(types.float64), codegen
+
+
+@njit(cache=True, inline="always")
+def _mix(z):
+    """splitmix64's finaliser: a bijection of uint64 that scrambles every bit."""
+    z = (z ^ (z >> np.uint64(30))) * _M1
+    z = (z ^ (z >> np.uint64(27))) * _M2
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True, inline="always")
+def seed_key(seed):
+    """The generator's key of a noise seed."""
+    return _mix(np.uint64(seed) ^ _SALT)
+
+
+@njit(cache=True, inline="always")
+def lane_key(skey, index):
+    """The key of trajectory ``index`` (its global start index)."""
+    return _mix(skey + np.uint64(index) * _GOLDEN)
+
+
+@njit(cache=True, inline="always")
+def _log(v):
+    """Natural log of a positive normal float64 (about 1e-12 relative): exponent from the
+    bits, mantissa by the atanh series around 1 (|s| < 0.172, seven terms)."""
+    b = _as_bits(v)
+    m = _as_double((b & _MANT) | _ONE)
+    big = m > _SQRT2
+    m = m * 0.5 if big else m
+    e = _as_double((b >> np.uint64(52)) | _MAGIC) - (4503599627370496.0 + 1023.0)
+    e = e + 1.0 if big else e
+    s = (m - 1.0) / (m + 1.0)
+    s2 = s * s
+    p = 2.0 + s2 * (2.0 / 3.0 + s2 * (2.0 / 5.0 + s2 * (2.0 / 7.0 + s2 * (
+        2.0 / 9.0 + s2 * (2.0 / 11.0 + s2 * (2.0 / 13.0 + s2 * (2.0 / 15.0)))))))
+    return e * _LN2 + s * p
+
+
+@njit(cache=True, inline="always")
+def normal_pair(key, counter):
+    """Two independent standard normals from one 64-bit hash of ``key + counter·φ``:
+    32 bits for the radius (|ξ| < 6.7), 2 for the quadrant and 30 for the angle."""
+    h = _mix(key + counter * _GOLDEN)
+    hi = h >> np.uint64(32)
+    lo = h & _LO32
+    u = (_as_double((hi << np.uint64(20)) | _ONE) - 1.0) + 1.1641532182693481e-10  # (0, 1)
+    r = math.sqrt(-2.0 * _log(u))
+    f = _as_double(((lo & np.uint64(0x3FFFFFFF)) << np.uint64(22)) | _ONE) - 1.0
+    t = (f - 0.5) * _HALF_PI  # [-π/4, π/4)
+    t2 = t * t
+    sn = t * (1.0 + t2 * (-1.0 / 6.0 + t2 * (1.0 / 120.0 + t2 * (-1.0 / 5040.0 + t2 * (
+        1.0 / 362880.0 + t2 * (-1.0 / 39916800.0 + t2 * (1.0 / 6227020800.0)))))))
+    cs = 1.0 + t2 * (-0.5 + t2 * (1.0 / 24.0 + t2 * (-1.0 / 720.0 + t2 * (
+        1.0 / 40320.0 + t2 * (-1.0 / 3628800.0 + t2 * (1.0 / 479001600.0 + t2 * (
+            -1.0 / 87178291200.0)))))))
+    q = lo >> np.uint64(30)  # rotate by q·π/2: exact, by selects
+    q0 = q == np.uint64(0)
+    q1 = q == np.uint64(1)
+    q2 = q == np.uint64(2)
+    c1 = cs if q0 else (-sn if q1 else (-cs if q2 else sn))
+    s1 = sn if q0 else (cs if q1 else (-sn if q2 else -cs))
+    return r * c1, r * s1
+
+
+@njit(cache=True)
+def normals(seed, index, step, pair):
+    """The normal pair ``pair`` of trajectory ``index`` at ``step`` (for tests and checks)."""
+    key = lane_key(seed_key(seed), index)
+    return normal_pair(key, np.uint64(step * PAIRS_PER_STEP + pair))
+
+
+@njit(cache=True, inline="always")
+def _noisy_logd(x, y, src, eps2, key, ctr, s, out):
+    """One lane: ``log max(r², ε²) − s·ξ_u`` of every source u; with ``s = 0`` the squared
+    distances themselves (no draws, no log: the noiseless readings exactly)."""
+    nsrc = src.shape[0]
+    for u in range(nsrc):
+        out[u] = max((x - src[u, 0]) ** 2 + (y - src[u, 1]) ** 2, eps2)
+    if s > 0.0:
+        for u in range(nsrc):
+            out[u] = _log(out[u])
+        for p in range((nsrc + 1) // 2):
+            z0, z1 = normal_pair(key, ctr + np.uint64(p + 1))
+            out[2 * p] -= s * z0
+            if 2 * p + 1 < nsrc:
+                out[2 * p + 1] -= s * z1
+
+
+@njit(cache=True, inline="always")
+def _code_of(ld, sens):
+    code = 0
+    for q in range(sens.shape[0]):
+        if ld[sens[q, 0]] < ld[sens[q, 1]]:
+            code |= 1 << q
+    return code
+
+
+@njit(cache=True, inline="always")
+def _noisy_lookup(x, y, ipar, raster, rbox, sens, table, src, osens, ocode, oact, eps2,
+                  key, ctr, s, ld):
+    """:func:`cyberfree.kernels._lookup` with noisy comparator readings."""
+    region = ipar[I_BASE] == BASE_REGION
+    override = ipar[I_OVERRIDE] != 0
+    if region or override:
+        _noisy_logd(x, y, src, eps2, key, ctr, s, ld)
+    if override and _code_of(ld, osens) == ocode:
+        return oact
+    if region:
+        return table[_code_of(ld, sens)]
+    nx = raster.shape[0]
+    ny = raster.shape[1]
+    fx = min(max((x - rbox[0]) * rbox[2], 0.0), nx - 1.0)
+    fy = min(max((y - rbox[1]) * rbox[3], 0.0), ny - 1.0)
+    return raster[int(fx), int(fy)]
+
+
+@njit(cache=True, inline="always")
+def block_logd(xs, ys, src, eps2, keys, ctr, s, ld):
+    """:func:`_noisy_logd` of a block of lanes, ``ld`` (n_sources, BLOCK), in vector loops."""
+    nsrc = src.shape[0]
+    for u in range(nsrc):
+        sx = src[u, 0]
+        sy = src[u, 1]
+        for lane in range(BLOCK):
+            ld[u, lane] = max((xs[lane] - sx) ** 2 + (ys[lane] - sy) ** 2, eps2)
+    if s > 0.0:
+        for u in range(nsrc):
+            for lane in range(BLOCK):
+                ld[u, lane] = _log(ld[u, lane])
+        for p in range((nsrc + 1) // 2):
+            c = ctr + np.uint64(p + 1)
+            two = 2 * p + 1 < nsrc
+            for lane in range(BLOCK):
+                z0, z1 = normal_pair(keys[lane], c)
+                ld[2 * p, lane] -= s * z0
+                if two:
+                    ld[2 * p + 1, lane] -= s * z1
+
+
+@njit(cache=True, inline="always")
+def block_codes(ld, sens, out):
+    """Codes of a block from :func:`block_logd`'s readings (selects: the loop vectorises)."""
+    for lane in range(BLOCK):
+        out[lane] = 0
+    for q in range(sens.shape[0]):
+        i = sens[q, 0]
+        j = sens[q, 1]
+        bit = np.int64(1) << q
+        for lane in range(BLOCK):
+            out[lane] |= bit if ld[i, lane] < ld[j, lane] else 0
+
+
+@njit(cache=True, inline="always")
+def block_diffuse(xs, ys, keys, ctr, sigma):
+    """Add the step's Brownian displacement σ·(ξx, ξy) to every lane's position."""
+    for lane in range(BLOCK):
+        z0, z1 = normal_pair(keys[lane], ctr)
+        xs[lane] += sigma * z0
+        ys[lane] += sigma * z1
+
+
+@njit(cache=True, inline="always")
+def _fixed_noisy_block(xs, ys, vxs, vys, Js, keys, steps, ipar, fpar, npar, raster, rbox,
+                       sens, table, src, osens, ocodes, oacts, pacts, goal, Q, ld, cb, co,
+                       acc):
+    """A full block of lanes for ``steps`` steps under a lookup policy, in the noisy world."""
+    dt = fpar[F_DT]
+    vmax = fpar[F_VMAX]
+    eps2 = fpar[F_EPS] ** 2
+    sigma = npar[N_SIGMA]
+    s = npar[N_SENSOR]
+    g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
+    region = ipar[I_BASE] == BASE_REGION
+    override = ipar[I_OVERRIDE] != 0
+    tx = np.empty(BLOCK)
+    ty = np.empty(BLOCK)
+    tw = np.empty(BLOCK)
+    for k in range(steps):
+        ctr = np.uint64(k) * np.uint64(PAIRS_PER_STEP)
+        if region or override:
+            block_logd(xs, ys, src, eps2, keys, ctr, s, ld)
+        if region:
+            block_codes(ld, sens, cb)
+            for lane in range(BLOCK):
+                acc[lane] = table[cb[lane]]
+        else:
+            nx = raster.shape[0]
+            ny = raster.shape[1]
+            for lane in range(BLOCK):
+                fx = min(max((xs[lane] - rbox[0]) * rbox[2], 0.0), nx - 1.0)
+                fy = min(max((ys[lane] - rbox[1]) * rbox[3], 0.0), ny - 1.0)
+                acc[lane] = raster[np.uint32(np.int32(fx)), np.uint32(np.int32(fy))]
+        if override:
+            block_codes(ld, osens, co)
+            for lane in range(BLOCK):
+                acc[lane] = oacts[lane] if co[lane] == ocodes[lane] else acc[lane]
+        for lane in range(BLOCK):
+            a = np.uint32(acc[lane])
+            tx[lane] = pacts[a, 0]
+            ty[lane] = pacts[a, 1]
+            tw[lane] = pacts[a, 2]
+        for lane in range(BLOCK):
+            x = xs[lane]
+            y = ys[lane]
+            dx = tx[lane] - x
+            dy = ty[lane] - y
+            inv = tw[lane] / max(dx * dx + dy * dy, eps2)
+            x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _fsign(dx),
+                                 inv * _fsign(dy), dt, vmax)
+            xs[lane] = x
+            ys[lane] = y
+            vxs[lane] = vx
+            vys[lane] = vy
+        if sigma > 0.0:
+            block_diffuse(xs, ys, keys, ctr, sigma)
+        for lane in range(BLOCK):
+            Js[lane] += dt * _quad(Q, xs[lane] - g0, ys[lane] - g1, vxs[lane] - g2,
+                                   vys[lane] - g3)
+
+
+@njit(cache=True, parallel=True)
+def rollout_noisy(starts, nidx, nseed, npar, ipar, fpar, raster, rbox, sens, table, src,
+                  osens, oinside, acts, pacts, cands, hold, goal, Q, P1, hbox, hist, traj,
+                  traj_act):
+    """:func:`cyberfree.kernels.rollout` in the noisy world (same arguments and results).
+
+    ``nidx`` (n,): the index trajectory i draws its noise as (its global start index);
+    ``nseed`` the noise seed; ``npar`` = (σ = sqrt(2·D·dt), s); ``pacts`` the actuators as
+    the world applies them (broken ones with weight 0) while the policy and any MPC
+    prediction use ``acts``. Lookup policies read noisy sensors; MPC controllers read the
+    state (sensor noise does not reach them). Diffusion moves every trajectory.
+    """
+    n = starts.shape[0]
+    steps = ipar[I_STEPS]
+    goalmode = ipar[I_GOALMODE] != 0
+    nhold = ipar[I_NHOLD]
+    dt = fpar[F_DT]
+    vmax = fpar[F_VMAX]
+    eps2 = fpar[F_EPS] ** 2
+    delta2 = fpar[F_DELTA] ** 2
+    sigma = npar[N_SIGMA]
+    s = npar[N_SENSOR]
+    do_hist = hist.shape[0] > 0
+    do_traj = traj.shape[0] > 0
+    cost = np.zeros(n)
+    final = np.empty((n, 4))
+    taken = np.zeros(n, np.int64)
+    per_traj = ipar[I_OVERRIDE] != 0
+    lookup = ipar[I_BASE] <= BASE_REGION
+    fast = (not do_hist and not do_traj and lookup and nhold == 0 and not goalmode)
+    skey = seed_key(nseed)
+    nblocks = (n + BLOCK - 1) // BLOCK
+    for c in prange(N_CHUNKS):
+        xs = np.empty(BLOCK)
+        ys = np.empty(BLOCK)
+        vxs = np.empty(BLOCK)
+        vys = np.empty(BLOCK)
+        Js = np.empty(BLOCK)
+        keys = np.empty(BLOCK, np.uint64)
+        acc = np.empty(BLOCK, np.int64)
+        live = np.empty(BLOCK, np.bool_)
+        done_at = np.empty(BLOCK, np.int64)
+        scratch_s = np.empty(4)
+        scratch_d = np.empty(cands.shape[0])
+        scratch_c = np.empty((5, cands.shape[0]))
+        cand_xyw = np.empty((3, cands.shape[0]))
+        for q in range(cands.shape[0]):
+            for r in range(3):
+                cand_xyw[r, q] = acts[cands[q], r]
+        ocodes = np.full(BLOCK, -1, np.int64)
+        oacts = np.full(BLOCK, -1, np.int64)
+        ld = np.empty((src.shape[0], BLOCK))
+        ld1 = np.empty(src.shape[0])
+        cb = np.empty(BLOCK, np.int64)
+        co = np.empty(BLOCK, np.int64)
+        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):
+            i0 = b * BLOCK
+            m = min(BLOCK, n - i0)
+            for lane in range(BLOCK):  # lanes past m copy the first start; dropped below
+                s0 = i0 + lane if lane < m else i0
+                xs[lane] = starts[s0, 0]
+                ys[lane] = starts[s0, 1]
+                vxs[lane] = starts[s0, 2]
+                vys[lane] = starts[s0, 3]
+                Js[lane] = 0.0
+                live[lane] = True
+                done_at[lane] = steps
+                keys[lane] = lane_key(skey, nidx[s0])
+                if per_traj:
+                    ocodes[lane] = oinside[s0, 0]
+                    oacts[lane] = oinside[s0, 1]
+            if do_traj:
+                for lane in range(m):
+                    for q in range(4):
+                        traj[i0 + lane, 0, q] = starts[i0 + lane, q]
+            if do_hist:
+                for lane in range(m):
+                    _bin(hist, c, xs[lane], ys[lane], hbox)
+            if fast:
+                _fixed_noisy_block(xs, ys, vxs, vys, Js, keys, steps, ipar, fpar, npar,
+                                   raster, rbox, sens, table, src, osens, ocodes, oacts,
+                                   pacts, goal, Q, ld, cb, co, acc)
+            nlive = m
+            for k in range(0 if fast else steps):
+                ctr = np.uint64(k) * np.uint64(PAIRS_PER_STEP)
+                if goalmode:
+                    nlive -= _retire_arrived(xs, ys, live, done_at, m, k, goal, delta2)
+                    if nlive == 0:
+                        break
+                for lane in range(m):
+                    if not live[lane]:
+                        continue
+                    h = hold[i0 + lane]
+                    if k < nhold and h >= 0:
+                        acc[lane] = h
+                    elif lookup:
+                        acc[lane] = _noisy_lookup(xs[lane], ys[lane], ipar, raster, rbox,
+                                                  sens, table, src, osens, ocodes[lane],
+                                                  oacts[lane], eps2, keys[lane], ctr, s, ld1)
+                    else:  # ideal controllers read the state: no sensor noise
+                        acc[lane] = _choose(xs[lane], ys[lane], vxs[lane], vys[lane], ipar,
+                                            fpar, raster, rbox, sens, table, src, osens,
+                                            ocodes[lane], oacts[lane], acts, cands,
+                                            cand_xyw, goal, Q, P1, scratch_s, scratch_d,
+                                            scratch_c)
+                for lane in range(m):
+                    if live[lane]:
+                        ax, ay = _accel(xs[lane], ys[lane], pacts, acc[lane], eps2)
+                        xs[lane], ys[lane], vxs[lane], vys[lane] = _step(
+                            xs[lane], ys[lane], vxs[lane], vys[lane], ax, ay, dt, vmax)
+                        if sigma > 0.0:
+                            z0, z1 = normal_pair(keys[lane], ctr)
+                            xs[lane] += sigma * z0
+                            ys[lane] += sigma * z1
+                        Js[lane] += dt * _quad(Q, xs[lane] - goal[0], ys[lane] - goal[1],
+                                               vxs[lane] - goal[2], vys[lane] - goal[3])
+                if do_traj:
+                    for lane in range(m):
+                        traj[i0 + lane, k + 1, 0] = xs[lane]
+                        traj[i0 + lane, k + 1, 1] = ys[lane]
+                        traj[i0 + lane, k + 1, 2] = vxs[lane]
+                        traj[i0 + lane, k + 1, 3] = vys[lane]
+                        traj_act[i0 + lane, k] = acc[lane]
+                if do_hist:
+                    for lane in range(m):
+                        if live[lane]:
+                            _bin(hist, c, xs[lane], ys[lane], hbox)
+            for lane in range(m):
+                i = i0 + lane
+                final[i, 0] = xs[lane]
+                final[i, 1] = ys[lane]
+                final[i, 2] = vxs[lane]
+                final[i, 3] = vys[lane]
+                if goalmode:
+                    if live[lane]:
+                        d2 = (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2
+                        if d2 < delta2:
+                            done_at[lane] = steps
+                            cost[i] = steps * dt
+                        else:
+                            cost[i] = steps * dt + fpar[F_PENALTY] * np.sqrt(d2)
+                    else:
+                        cost[i] = done_at[lane] * dt
+                    taken[i] = done_at[lane]
+                else:
+                    cost[i] = Js[lane] + _quad(P1, xs[lane] - goal[0], ys[lane] - goal[1],
+                                               vxs[lane] - goal[2], vys[lane] - goal[3])
+                    taken[i] = steps
+    return cost, final, taken
+
+
+
+@njit(cache=True, parallel=True)
+def score_tables_noisy(starts, nseed, npar, sens, modes, direct, node_keys, node_vals,
+                       node_shift, n_slots, src, pacts, steps, dt, eps, vmax, goal, Q, P1,
+                       hbox, gx, gy):
+    """:func:`cyberfree.sweep_kernels.score_tables` in the noisy world (same results).
+
+    Trajectory i draws as start index i (the evaluation's), so every table meets the same
+    noise and each equals :func:`rollout_noisy` of its design bit for bit. The cell acts on
+    its noisy code (a code that is no region of D gets column R, σ0); the transition counts
+    and histogram record the regions actually visited (noiseless codes of the positions), as
+    :func:`cyberfree.metrics.evaluate` does. ``pacts``: the actuators as the world applies them.
+    """
+    n = starts.shape[0]
+    n_tab = modes.shape[0]
+    n_nodes = modes.shape[1] - 1
+    eps2 = eps * eps
+    sigma = npar[N_SIGMA]
+    s = npar[N_SENSOR]
+    g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
+    k_bits = sens.shape[0]
+    pair_shift = 64 - int(np.log2(n_slots))
+    cost = np.empty((n_tab, n))
+    final = np.empty((n_tab, n, 2))
+    hist = np.zeros((n_tab, gx, gy), np.int64)
+    pair_keys = np.full((n_tab, n_slots), -1, np.int64)
+    pair_counts = np.zeros((n_tab, n_slots), np.int64)
+    full = np.zeros(n_tab, np.bool_)
+    skey = seed_key(nseed)
+    nblocks = (n + BLOCK - 1) // BLOCK
+    for t in prange(n_tab):
+        table = modes[t]
+        keys_t = pair_keys[t]
+        counts_t = pair_counts[t]
+        xs = np.empty(BLOCK)
+        ys = np.empty(BLOCK)
+        vxs = np.empty(BLOCK)
+        vys = np.empty(BLOCK)
+        Js = np.empty(BLOCK)
+        tx = np.empty(BLOCK)
+        ty = np.empty(BLOCK)
+        tw = np.empty(BLOCK)
+        keys = np.empty(BLOCK, np.uint64)
+        codes = np.empty(BLOCK, np.int64)
+        read = np.empty(BLOCK, np.int64)
+        prev = np.empty(BLOCK, np.int64)
+        act = np.empty(BLOCK, np.int64)
+        d2 = np.empty((src.shape[0], BLOCK))
+        ld = np.empty((src.shape[0], BLOCK))
+        for b in range(nblocks):
+            i0 = b * BLOCK
+            m = min(BLOCK, n - i0)
+            for lane in range(BLOCK):
+                s0 = i0 + lane if lane < m else i0
+                xs[lane] = starts[s0, 0]
+                ys[lane] = starts[s0, 1]
+                vxs[lane] = starts[s0, 2]
+                vys[lane] = starts[s0, 3]
+                Js[lane] = 0.0
+                keys[lane] = lane_key(skey, s0)
+            _block_codes(xs, ys, src, sens, eps2, d2, codes)
+            for lane in range(m):
+                prev[lane] = codes[lane]
+                fx = min(max((xs[lane] - hbox[0]) * hbox[2], 0.0), gx - 1.0)
+                fy = min(max((ys[lane] - hbox[1]) * hbox[3], 0.0), gy - 1.0)
+                hist[t, int(fx), int(fy)] += 1
+            for k in range(steps):
+                ctr = np.uint64(k) * np.uint64(PAIRS_PER_STEP)
+                if s > 0.0:
+                    block_logd(xs, ys, src, eps2, keys, ctr, s, ld)
+                    block_codes(ld, sens, read)
+                else:
+                    for lane in range(BLOCK):
+                        read[lane] = codes[lane]
+                for lane in range(BLOCK):
+                    act[lane] = table[_node(read[lane], direct, node_keys, node_vals,
+                                            node_shift, n_nodes)]
+                for lane in range(BLOCK):
+                    a = act[lane]
+                    tx[lane] = pacts[a, 0]
+                    ty[lane] = pacts[a, 1]
+                    tw[lane] = pacts[a, 2]
+                for lane in range(BLOCK):
+                    x = xs[lane]
+                    y = ys[lane]
+                    dx = tx[lane] - x
+                    dy = ty[lane] - y
+                    inv = tw[lane] / max(dx * dx + dy * dy, eps2)
+                    x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _fsign(dx),
+                                         inv * _fsign(dy), dt, vmax)
+                    xs[lane] = x
+                    ys[lane] = y
+                    vxs[lane] = vx
+                    vys[lane] = vy
+                if sigma > 0.0:
+                    block_diffuse(xs, ys, keys, ctr, sigma)
+                for lane in range(BLOCK):
+                    Js[lane] += dt * _quad(Q, xs[lane] - g0, ys[lane] - g1, vxs[lane] - g2,
+                                           vys[lane] - g3)
+                _block_codes(xs, ys, src, sens, eps2, d2, codes)
+                for lane in range(m):
+                    if not _count_pair(keys_t, counts_t, (prev[lane] << k_bits) | codes[lane],
+                                       pair_shift):
+                        full[t] = True
+                    prev[lane] = codes[lane]
+                    fx = min(max((xs[lane] - hbox[0]) * hbox[2], 0.0), gx - 1.0)
+                    fy = min(max((ys[lane] - hbox[1]) * hbox[3], 0.0), gy - 1.0)
+                    hist[t, int(fx), int(fy)] += 1
+            for lane in range(m):
+                cost[t, i0 + lane] = Js[lane] + _quad(P1, xs[lane] - g0, ys[lane] - g1,
+                                                      vxs[lane] - g2, vys[lane] - g3)
+                final[t, i0 + lane, 0] = xs[lane]
+                final[t, i0 + lane, 1] = ys[lane]
+    return cost, final, hist, pair_keys, pair_counts, full

@@ -26,12 +26,7 @@ from ..synthesis.projection import candidate_modes, projection_costs, stratified
 from .space import DesignSpace
 
 __all__ = ["SweepInputs", "ScoredTable", "project_sensor_set", "score_vectors",
-           "score_sensor_set", "score_chunk", "rescore_chunk", "entropy_from_counts", "ROW_FIELDS"]
-
-#: the columns of a scored design, in the order :func:`score_chunk` returns them
-ROW_FIELDS = ("id", "sensors", "actuators", "n_sensors", "n_actuators", "regions",
-              "entropy_nats", "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance",
-              "table", "worst_failure")
+           "score_sensor_set", "score_chunk", "rescore_chunk", "entropy_from_counts"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,8 +199,8 @@ def rescore_chunk(inputs: SweepInputs, items: Sequence[tuple[int, Sequence[dict]
 
 
 def score_chunk(inputs: SweepInputs, sensor_masks: Sequence[int]) -> list[tuple]:
-    """Score every design of the given sensor sets: rows in :data:`ROW_FIELDS` order
-    (``ROW_FIELDS`` names the store's columns of a scored design)."""
+    """Score every design of the given sensor sets: rows in the order of the store's
+    :data:`~cyberfree.explore.store.ROW_FIELDS`."""
     import json
 
     space = inputs.space

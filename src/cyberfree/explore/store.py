@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Store", "StoreError", "STORE_FILE", "DESIGN_COLUMNS"]
+__all__ = ["Store", "StoreError", "STORE_FILE", "DESIGN_COLUMNS", "ROW_FIELDS"]
 
 STORE_FILE = "designs.sqlite"
 
@@ -44,9 +44,10 @@ DESIGN_COLUMNS = {
     "fresh_mean_final_distance": "REAL",
     "worst_failure": "REAL",  # highest mean cost over single-actuator failures (when asked)
 }
-_SCORED = ("id", "sensors", "actuators", "n_sensors", "n_actuators", "regions", "entropy_nats",
-           "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance", "table_json",
-           "worst_failure")
+#: the columns a scored design's row fills, in the order the scoring returns them
+ROW_FIELDS = ("id", "sensors", "actuators", "n_sensors", "n_actuators", "regions",
+              "entropy_nats", "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance",
+              "table_json", "worst_failure")
 
 
 class StoreError(ValueError):
@@ -134,11 +135,12 @@ class Store:
     def add_sets(self, counts: Mapping[int, int], rows: Sequence[tuple]) -> None:
         """Store finished sensor sets' design rows and their marks (sensor mask → designs),
         in one transaction."""
-        marks = ", ".join("?" * len(_SCORED))
+        marks = ", ".join("?" * len(ROW_FIELDS))
         conn = self.conn
         conn.execute("BEGIN IMMEDIATE")
         try:
-            conn.executemany(f"INSERT INTO designs ({', '.join(_SCORED)}) VALUES ({marks})", rows)
+            conn.executemany(f"INSERT INTO designs ({', '.join(ROW_FIELDS)}) "
+                             f"VALUES ({marks})", rows)
             conn.executemany("INSERT INTO sets VALUES (?, ?)", list(counts.items()))
             conn.execute("COMMIT")
         except BaseException:

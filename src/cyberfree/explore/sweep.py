@@ -23,7 +23,7 @@ from ..policies import FixedMode, RasterPolicy
 from ..scenario import Scenario
 from ..sensors import NAMED_DESIGNS, SensorError, parse_sensors
 from .build import build_chunk
-from .engine import engine, run_tasks
+from .engine import LazyEngine, run_tasks
 from .front import OBJECTIVES, Front, locate, pareto_front, parse_objectives
 from .score import SweepInputs, rescore_chunk, score_chunk
 from .space import DesignSpace, design_space
@@ -186,7 +186,7 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
         raise SensorError(f"--workers must be at least 1; got {workers}")
     # a given scheduler is reached before the store is touched; a local cluster starts
     # only when there is work for it
-    with _lazy_engine(workers, scheduler) as get_client:
+    with LazyEngine(workers, scheduler) as get_client:
         store = Store.open(out, identity)
         try:
             result = _sweep(store, scn, space, objs, reference, out, get_client,
@@ -275,31 +275,6 @@ def finish(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
                   out=out, progress=progress)
     return _report(store, scn, space, objs, front, cols, out, evaluated,
                    time.perf_counter() - t0, page=page, more_keys=extra)
-
-
-class _lazy_engine:
-    """Start the engine only when some work needs it (a finished store needs none)."""
-
-    def __init__(self, workers: int | None, scheduler: str | None):
-        self.workers, self.scheduler = workers, scheduler
-        self._cm = None
-        self._client = None
-
-    def __enter__(self):
-        if self.scheduler is not None:  # an unreachable scheduler is an error at once
-            self._get()
-        return self._get
-
-    def _get(self):
-        if self._client is None:
-            self._cm = engine(self.workers, self.scheduler)
-            self._client = self._cm.__enter__()
-        return self._client
-
-    def __exit__(self, *exc):
-        if self._cm is not None:
-            self._cm.__exit__(*exc)
-        return False
 
 
 def _save_inputs(out: Path, scn: Scenario, reference: RasterPolicy) -> None:

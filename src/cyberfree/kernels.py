@@ -357,6 +357,46 @@ def _block_actuators(xs, ys, n, ipar, raster, rbox, sens, table, src, osens, oco
 
 
 @njit(cache=True, inline="always")
+def _block_step(xs, ys, vxs, vys, Js, acc, acts, tx, ty, tw, dt, vmax, eps2, Q, goal):
+    """One step of a full block of lanes towards their actuators ``acc``, stage cost added.
+
+    The actuator rows are gathered first, so the step loop is pure arithmetic the compiler
+    vectorises; σ0 (w = 0) gives ±0 acceleration, no branch.
+    """
+    g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
+    for lane in range(BLOCK):
+        tx[lane] = acts[acc[lane], 0]
+        ty[lane] = acts[acc[lane], 1]
+        tw[lane] = acts[acc[lane], 2]
+    for lane in range(BLOCK):
+        x = xs[lane]
+        y = ys[lane]
+        dx = tx[lane] - x
+        dy = ty[lane] - y
+        inv = tw[lane] / max(dx * dx + dy * dy, eps2)
+        x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _fsign(dx), inv * _fsign(dy),
+                             dt, vmax)
+        xs[lane] = x
+        ys[lane] = y
+        vxs[lane] = vx
+        vys[lane] = vy
+        Js[lane] += dt * _quad(Q, x - g0, y - g1, vx - g2, vy - g3)
+
+
+@njit(cache=True, inline="always")
+def _load_block(starts, i0, m, xs, ys, vxs, vys, Js):
+    """Lanes of the block at ``i0`` from ``starts``; lanes past ``m`` copy the first start
+    (their results are dropped), so every loop runs the full block."""
+    for lane in range(BLOCK):
+        s = i0 + lane if lane < m else i0
+        xs[lane] = starts[s, 0]
+        ys[lane] = starts[s, 1]
+        vxs[lane] = starts[s, 2]
+        vys[lane] = starts[s, 3]
+        Js[lane] = 0.0
+
+
+@njit(cache=True, inline="always")
 def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, sens, table,
                         src, osens, ocodes, oacts, acts, goal, Q, dsrc, cb, co, acc,
                         same):
@@ -364,30 +404,13 @@ def _fixed_lookup_block(xs, ys, vxs, vys, Js, steps, ipar, fpar, raster, rbox, s
     dt = fpar[F_DT]
     vmax = fpar[F_VMAX]
     eps2 = fpar[F_EPS] ** 2
-    g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
     tx = np.empty(BLOCK)
     ty = np.empty(BLOCK)
     tw = np.empty(BLOCK)
     for _ in range(steps):
         _block_actuators(xs, ys, BLOCK, ipar, raster, rbox, sens, table, src, osens,
                          ocodes, oacts, eps2, dsrc, cb, co, acc, same)
-        for lane in range(BLOCK):  # gather first, so the step below is pure arithmetic
-            tx[lane] = acts[acc[lane], 0]
-            ty[lane] = acts[acc[lane], 1]
-            tw[lane] = acts[acc[lane], 2]
-        for lane in range(BLOCK):
-            x = xs[lane]
-            y = ys[lane]
-            dx = tx[lane] - x
-            dy = ty[lane] - y
-            inv = tw[lane] / max(dx * dx + dy * dy, eps2)
-            x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _fsign(dx),
-                                 inv * _fsign(dy), dt, vmax)
-            xs[lane] = x
-            ys[lane] = y
-            vxs[lane] = vx
-            vys[lane] = vy
-            Js[lane] += dt * _quad(Q, x - g0, y - g1, vx - g2, vy - g3)
+        _block_step(xs, ys, vxs, vys, Js, acc, acts, tx, ty, tw, dt, vmax, eps2, Q, goal)
 
 
 @njit(cache=True)
@@ -543,13 +566,7 @@ def _rollout_raster(starts, steps, fpar, raster, rbox, acts, goal, Q, P1):
         for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):
             i0 = b * BLOCK
             m = min(BLOCK, n - i0)
-            for lane in range(BLOCK):  # lanes past m copy the first start; dropped below
-                s = i0 + lane if lane < m else i0
-                xs[lane] = starts[s, 0]
-                ys[lane] = starts[s, 1]
-                vxs[lane] = starts[s, 2]
-                vys[lane] = starts[s, 3]
-                Js[lane] = 0.0
+            _load_block(starts, i0, m, xs, ys, vxs, vys, Js)
             _raster_block(xs, ys, vxs, vys, Js, steps, cx, cy, cw, ny, rbox, nxm1, nym1, fpar,
                           goal, Q, diag, cell)
             for lane in range(m):

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .kernels import BLOCK, _fsign, _quad, _step
+from .kernels import BLOCK, _block_step, _load_block, _quad
 
 #: a code pair (from, to) is one int64 key: 2 · sensors bits
 MAX_SENSORS = 31
@@ -163,13 +163,7 @@ def score_tables(starts, sens, modes, direct, node_keys, node_vals, node_shift, 
         for b in range(nblocks):
             i0 = b * BLOCK
             m = min(BLOCK, n - i0)
-            for lane in range(BLOCK):  # lanes past m copy the first start; never recorded
-                s = i0 + lane if lane < m else i0
-                xs[lane] = starts[s, 0]
-                ys[lane] = starts[s, 1]
-                vxs[lane] = starts[s, 2]
-                vys[lane] = starts[s, 3]
-                Js[lane] = 0.0
+            _load_block(starts, i0, m, xs, ys, vxs, vys, Js)  # lanes past m: never recorded
             _block_codes(xs, ys, src, sens, eps2, d2, codes)
             for lane in range(m):
                 prev[lane] = codes[lane]
@@ -180,24 +174,8 @@ def score_tables(starts, sens, modes, direct, node_keys, node_vals, node_shift, 
                 for lane in range(BLOCK):
                     act[lane] = table[_node(codes[lane], direct, node_keys, node_vals,
                                             node_shift, n_nodes)]
-                for lane in range(BLOCK):  # gather first, so the step below is arithmetic
-                    a = act[lane]
-                    tx[lane] = acts[a, 0]
-                    ty[lane] = acts[a, 1]
-                    tw[lane] = acts[a, 2]
-                for lane in range(BLOCK):
-                    x = xs[lane]
-                    y = ys[lane]
-                    dx = tx[lane] - x
-                    dy = ty[lane] - y
-                    inv = tw[lane] / max(dx * dx + dy * dy, eps2)
-                    x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _fsign(dx),
-                                         inv * _fsign(dy), dt, vmax)
-                    xs[lane] = x
-                    ys[lane] = y
-                    vxs[lane] = vx
-                    vys[lane] = vy
-                    Js[lane] += dt * _quad(Q, x - g0, y - g1, vx - g2, vy - g3)
+                _block_step(xs, ys, vxs, vys, Js, act, acts, tx, ty, tw, dt, vmax, eps2, Q,
+                            goal)
                 _block_codes(xs, ys, src, sens, eps2, d2, codes)
                 for lane in range(m):  # records: scatter updates, real lanes only
                     if not _count_pair(keys_t, counts_t, (prev[lane] << k_bits) | codes[lane],

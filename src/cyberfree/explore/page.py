@@ -155,7 +155,9 @@ def write_page(path: Path, scn: Scenario, space: DesignSpace, cols: Mapping[str,
         p.add_layout(spans[name])
     p.legend.location = "top_right"
     p.legend.click_policy = "hide"
-    p.add_tools(HoverTool(renderers=[r_front, r_named, r_rest], tooltips=tips))
+    # hover names front and paper designs only: over tens of thousands of overlapping grey
+    # points a tooltip would list dozens at once (a click shows any point)
+    p.add_tools(HoverTool(renderers=[r_front, r_named], tooltips=tips))
     p.select_one(TapTool).renderers = [r_front, r_rest]
     legend_text = ("σ0 (orange dashed): " + _fmt_baseline(baselines["sigma0"])
                    + "<br>discrete MPC (green dotted): " + _fmt_baseline(baselines["mpc"]))

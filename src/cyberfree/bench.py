@@ -130,18 +130,22 @@ BENCH_SENSOR = 0.2
 
 def bench_region(scn: Scenario, n: int, repeats: int = 3) -> tuple[float, float, float]:
     """Seconds of the best call for ``n`` trajectories under the benchmark region design:
-    noiseless, with diffusion, with diffusion and sensor noise."""
+    noiseless, with diffusion, with diffusion and sensor noise (calls alternate, so a
+    machine shared with other work slows the three alike)."""
     from .noise import with_noise
 
     policy = benchmark_region_policy(scn)
     starts = initial_conditions(scn, n, 0)
-    out = []
-    for world in (scn, with_noise(scn, diffusion=BENCH_DIFFUSION),
-                  with_noise(scn, diffusion=BENCH_DIFFUSION, sensor=BENCH_SENSOR)):
-        plan = policy.plan(world)
+    worlds = (scn, with_noise(scn, diffusion=BENCH_DIFFUSION),
+              with_noise(scn, diffusion=BENCH_DIFFUSION, sensor=BENCH_SENSOR))
+    plan = policy.plan(scn)
+    for world in worlds:
         rollout(world, plan, starts[: min(n, 64)])  # warm-up
-        out.append(_best_of(lambda w=world, p=plan: rollout(w, p, starts), repeats))
-    return out[0], out[1], out[2]
+    best = [np.inf] * len(worlds)
+    for _ in range(repeats):
+        for k, world in enumerate(worlds):
+            best[k] = min(best[k], _best_of(lambda w=world: rollout(w, plan, starts), 1))
+    return best[0], best[1], best[2]
 
 
 def run_bench(n: int = 1_000_000, repeats: int = 3, scn: Scenario | None = None) -> BenchResult:

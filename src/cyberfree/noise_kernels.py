@@ -40,6 +40,7 @@ from .kernels import (
     _bin,
     _choose,
     _fsign,
+    _lane_step,
     _quad,
     _retire_arrived,
     _step,
@@ -82,6 +83,16 @@ def _as_bits(typingctx, x):
     return types.uint64(types.float64), codegen
 
 
+@intrinsic
+def _sqrt(typingctx, x):
+    """IEEE square root as LLVM's intrinsic (numba's ``math.sqrt`` is a libm call, which
+    keeps a loop from vectorising); correctly rounded, so the same bits."""
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic("llvm.sqrt", [ir.DoubleType()])
+        return builder.call(fn, args)
+    return types.float64(types.float64), codegen
+
+
 @njit(cache=True, inline="always")
 def _mix(z):
     """splitmix64's finaliser: a bijection of uint64 that scrambles every bit."""
@@ -104,48 +115,45 @@ def lane_key(skey, index):
 
 @njit(cache=True, inline="always")
 def _log(v):
-    """Natural log of a positive normal float64 (about 1e-12 relative): exponent from the
-    bits, mantissa by the atanh series around 1 (|s| < 0.172, seven terms)."""
+    """Natural log of a positive normal float64 (within 3e-8): exponent from the bits,
+    mantissa by the atanh series around 1 (|s| < 0.172, four terms)."""
     b = _as_bits(v)
     m = _as_double((b & _MANT) | _ONE)
-    big = m > _SQRT2
-    m = m * 0.5 if big else m
-    e = _as_double((b >> np.uint64(52)) | _MAGIC) - (4503599627370496.0 + 1023.0)
-    e = e + 1.0 if big else e
+    big = np.float64(m > _SQRT2)  # arithmetic, not a branch: the loop vectorises
+    m = m * (1.0 - 0.5 * big)
+    e = _as_double((b >> np.uint64(52)) | _MAGIC) - (4503599627370496.0 + 1023.0) + big
     s = (m - 1.0) / (m + 1.0)
     s2 = s * s
-    p = 2.0 + s2 * (2.0 / 3.0 + s2 * (2.0 / 5.0 + s2 * (2.0 / 7.0 + s2 * (
-        2.0 / 9.0 + s2 * (2.0 / 11.0 + s2 * (2.0 / 13.0 + s2 * (2.0 / 15.0)))))))
+    p = 2.0 + s2 * (2.0 / 3.0 + s2 * (2.0 / 5.0 + s2 * (2.0 / 7.0)))
     return e * _LN2 + s * p
 
 
 @njit(cache=True, inline="always")
 def normal_pair(key, counter):
     """Two independent standard normals from one 64-bit hash of ``key + counter·φ``:
-    32 bits for the radius (|ξ| < 6.7), 2 for the quadrant and 30 for the angle."""
+    32 bits for the radius (|ξ| < 6.7), 2 for the quadrant and 30 for the angle; the
+    polynomials keep each ξ within 4e-7 of its exact Box-Muller value."""
     h = _mix(key + counter * _GOLDEN)
     hi = h >> np.uint64(32)
     lo = h & _LO32
     u = (_as_double((hi << np.uint64(20)) | _ONE) - 1.0) + 1.1641532182693481e-10  # (0, 1)
-    r = math.sqrt(-2.0 * _log(u))
+    r = _sqrt(-2.0 * _log(u))
     f = _as_double(((lo & np.uint64(0x3FFFFFFF)) << np.uint64(22)) | _ONE) - 1.0
     t = (f - 0.5) * _HALF_PI  # [-π/4, π/4)
     t2 = t * t
-    sn = t * (1.0 + t2 * (-1.0 / 6.0 + t2 * (1.0 / 120.0 + t2 * (-1.0 / 5040.0 + t2 * (
-        1.0 / 362880.0 + t2 * (-1.0 / 39916800.0 + t2 * (1.0 / 6227020800.0)))))))
-    cs = 1.0 + t2 * (-0.5 + t2 * (1.0 / 24.0 + t2 * (-1.0 / 720.0 + t2 * (
-        1.0 / 40320.0 + t2 * (-1.0 / 3628800.0 + t2 * (1.0 / 479001600.0 + t2 * (
-            -1.0 / 87178291200.0)))))))
-    q = lo >> np.uint64(30)  # rotate by q·π/2: exact, by selects
-    q0 = q == np.uint64(0)
-    q1 = q == np.uint64(1)
-    q2 = q == np.uint64(2)
-    c1 = cs if q0 else (-sn if q1 else (-cs if q2 else sn))
-    s1 = sn if q0 else (cs if q1 else (-sn if q2 else -cs))
-    return r * c1, r * s1
+    # Taylor to t^7 and t^8 on |t| <= π/4: errors below 4e-7 (a normal's relative error)
+    sn = t * (1.0 + t2 * (-1.0 / 6.0 + t2 * (1.0 / 120.0 + t2 * (-1.0 / 5040.0))))
+    cs = 1.0 + t2 * (-0.5 + t2 * (1.0 / 24.0 + t2 * (-1.0 / 720.0 + t2 * (1.0 / 40320.0))))
+    q = lo >> np.uint64(30)  # rotate by q·π/2: swap and signs, by selects (exact)
+    swap = (q & np.uint64(1)) == np.uint64(1)
+    a = sn if swap else cs
+    b = cs if swap else sn
+    neg_a = (q == np.uint64(1)) | (q == np.uint64(2))
+    neg_b = q >= np.uint64(2)
+    return r * (-a if neg_a else a), r * (-b if neg_b else b)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def normals(seed, index, step, pair):
     """The normal pair ``pair`` of trajectory ``index`` at ``step`` (for tests and checks)."""
     key = lane_key(seed_key(seed), index)
@@ -258,6 +266,8 @@ def _fixed_noisy_block(xs, ys, vxs, vys, Js, keys, steps, ipar, fpar, npar, rast
     tx = np.empty(BLOCK)
     ty = np.empty(BLOCK)
     tw = np.empty(BLOCK)
+    zx = np.empty(BLOCK)
+    zy = np.empty(BLOCK)
     for k in range(steps):
         ctr = np.uint64(k) * np.uint64(PAIRS_PER_STEP)
         if region or override:
@@ -282,26 +292,31 @@ def _fixed_noisy_block(xs, ys, vxs, vys, Js, keys, steps, ipar, fpar, npar, rast
             tx[lane] = pacts[a, 0]
             ty[lane] = pacts[a, 1]
             tw[lane] = pacts[a, 2]
-        for lane in range(BLOCK):
-            x = xs[lane]
-            y = ys[lane]
-            dx = tx[lane] - x
-            dy = ty[lane] - y
-            inv = tw[lane] / max(dx * dx + dy * dy, eps2)
-            x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _fsign(dx),
-                                 inv * _fsign(dy), dt, vmax)
-            xs[lane] = x
-            ys[lane] = y
-            vxs[lane] = vx
-            vys[lane] = vy
-        if sigma > 0.0:
-            block_diffuse(xs, ys, keys, ctr, sigma)
-        for lane in range(BLOCK):
-            Js[lane] += dt * _quad(Q, xs[lane] - g0, ys[lane] - g1, vxs[lane] - g2,
-                                   vys[lane] - g3)
+        if sigma > 0.0:  # the draws in a loop of their own, then step, displacement, cost
+            for lane in range(BLOCK):
+                zx[lane], zy[lane] = normal_pair(keys[lane], ctr)
+            for lane in range(BLOCK):
+                x, y, vx, vy = _lane_step(xs[lane], ys[lane], vxs[lane], vys[lane],
+                                          tx[lane], ty[lane], tw[lane], dt, vmax, eps2)
+                x += sigma * zx[lane]
+                y += sigma * zy[lane]
+                xs[lane] = x
+                ys[lane] = y
+                vxs[lane] = vx
+                vys[lane] = vy
+                Js[lane] += dt * _quad(Q, x - g0, y - g1, vx - g2, vy - g3)
+        else:
+            for lane in range(BLOCK):
+                x, y, vx, vy = _lane_step(xs[lane], ys[lane], vxs[lane], vys[lane],
+                                          tx[lane], ty[lane], tw[lane], dt, vmax, eps2)
+                xs[lane] = x
+                ys[lane] = y
+                vxs[lane] = vx
+                vys[lane] = vy
+                Js[lane] += dt * _quad(Q, x - g0, y - g1, vx - g2, vy - g3)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def rollout_noisy(starts, nidx, nseed, npar, ipar, fpar, raster, rbox, sens, table, src,
                   osens, oinside, acts, pacts, cands, hold, goal, Q, P1, hbox, hist, traj,
                   traj_act):
@@ -453,7 +468,7 @@ def rollout_noisy(starts, nidx, nseed, npar, ipar, fpar, raster, rbox, sens, tab
 
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def score_tables_noisy(starts, nseed, npar, sens, modes, direct, node_keys, node_vals,
                        node_shift, n_slots, src, pacts, steps, dt, eps, vmax, goal, Q, P1,
                        hbox, gx, gy):

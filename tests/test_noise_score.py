@@ -63,7 +63,7 @@ def test_quiet_sweep_rows_have_no_worst_failure_unless_asked(noisy_inputs):
     assert all(r[12] is None for r in plain)
     asked = score_chunk(replace(inputs, failures=True), [0b11])
     assert [r[:12] for r in asked] == [r[:12] for r in plain]
-    for r in asked:  # failing an actuator never makes σ0-or-better of a design cheaper here
+    for r in asked:
         assert r[12] is not None and np.isfinite(r[12])
 
 
@@ -141,3 +141,19 @@ def test_evaluate_noise_options(tmp_path):
     dead = json.loads(_cli("evaluate", "--controller", "mpc", "--n", "20", "--fail",
                            "1,2,3,4,5,6", "--json").output)
     assert any("every actuator is broken" in n for n in dead["notes"])
+
+
+def test_explore_worst_failure_front_and_a_store_without_it(tmp_path):
+    scn_path = tmp_path / "small.toml"
+    scn_path.write_text('base = "paper"\n[montecarlo]\nn_eval = 40\nn_projection = 8\n')
+    args = ["explore", "--scenario", scn_path, "--sensors", "1/2,1/5", "--actuators", "1,2",
+            "--workers", "1", "--json"]
+    res = _cli(*args, "--out", tmp_path / "wf", "--objectives", "cost,worst_failure")
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output[res.output.index("{"):])
+    assert all("worst_failure" in g["scores"] for g in out["front"])
+    assert all(np.isfinite(g["scores"]["worst_failure"]) for g in out["front"])
+    assert _cli(*args, "--out", tmp_path / "wf").exit_code == 0  # re-ranked without it
+    assert _cli(*args, "--out", tmp_path / "plain").exit_code == 0
+    res = _cli(*args, "--out", tmp_path / "plain", "--objectives", "cost,worst_failure")
+    assert res.exit_code == 2 and "scored without worst_failure" in res.stderr

@@ -16,9 +16,9 @@ from ..sensors import parse_sensors
 __all__ = ["DIFFUSION_LEVELS", "SENSOR_LEVELS", "paper_designs", "run_stage", "verdicts"]
 
 #: diffusion coefficients of the curve (0: the noiseless world)
-DIFFUSION_LEVELS = (0.0, 0.001, 0.003, 0.01, 0.03)
+DIFFUSION_LEVELS = (0.0, 0.003, 0.01, 0.03, 0.1)
 #: receptor log-noise levels of the curve
-SENSOR_LEVELS = (0.0, 0.1, 0.3, 1.0)
+SENSOR_LEVELS = (0.0, 0.3, 1.0, 3.0)
 
 
 def paper_designs(scn: Scenario, actuation_first: Policy, projections: Mapping[str, dict]

@@ -40,8 +40,10 @@ from .kernels import (
     _bin,
     _choose,
     _fsign,
+    _is_diagonal,
     _lane_step,
     _quad,
+    _quad_diag,
     _retire_arrived,
     _step,
 )
@@ -173,8 +175,7 @@ def _noisy_logd(x, y, src, eps2, key, ctr, s, out):
         for p in range((nsrc + 1) // 2):
             z0, z1 = normal_pair(key, ctr + np.uint64(p + 1))
             out[2 * p] -= s * z0
-            if 2 * p + 1 < nsrc:
-                out[2 * p + 1] -= s * z1
+            out[2 * p + 1] -= s * z1  # ``out`` padded to an even length
 
 
 @njit(cache=True, inline="always")
@@ -206,8 +207,15 @@ def _noisy_lookup(x, y, ipar, raster, rbox, sens, table, src, osens, ocode, oact
 
 
 @njit(cache=True, inline="always")
+def padded_rows(nsrc):
+    """Rows of the readings: the sources, padded to an even count (two per normal pair)."""
+    return 2 * ((nsrc + 1) // 2)
+
+
+@njit(cache=True, inline="always")
 def block_logd(xs, ys, src, eps2, keys, ctr, s, ld):
-    """:func:`_noisy_logd` of a block of lanes, ``ld`` (n_sources, BLOCK), in vector loops."""
+    """:func:`_noisy_logd` of a block of lanes in vector loops; ``ld`` has
+    ``padded_rows(n_sources)`` rows of BLOCK (the last, padding, is never read)."""
     nsrc = src.shape[0]
     for u in range(nsrc):
         sx = src[u, 0]
@@ -218,14 +226,12 @@ def block_logd(xs, ys, src, eps2, keys, ctr, s, ld):
         for u in range(nsrc):
             for lane in range(BLOCK):
                 ld[u, lane] = _log(ld[u, lane])
-        for p in range((nsrc + 1) // 2):
+        for p in range((nsrc + 1) // 2):  # rows padded to even: no branch in the loop
             c = ctr + np.uint64(p + 1)
-            two = 2 * p + 1 < nsrc
             for lane in range(BLOCK):
                 z0, z1 = normal_pair(keys[lane], c)
                 ld[2 * p, lane] -= s * z0
-                if two:
-                    ld[2 * p + 1, lane] -= s * z1
+                ld[2 * p + 1, lane] -= s * z1
 
 
 @njit(cache=True, inline="always")
@@ -263,6 +269,8 @@ def _fixed_noisy_block(xs, ys, vxs, vys, Js, keys, steps, ipar, fpar, npar, rast
     g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
     region = ipar[I_BASE] == BASE_REGION
     override = ipar[I_OVERRIDE] != 0
+    diag = _is_diagonal(Q)  # chosen once per block: the same sums bit for bit
+    q0, q1, q2, q3 = Q[0, 0], Q[1, 1], Q[2, 2], Q[3, 3]
     tx = np.empty(BLOCK)
     ty = np.empty(BLOCK)
     tw = np.empty(BLOCK)
@@ -295,6 +303,18 @@ def _fixed_noisy_block(xs, ys, vxs, vys, Js, keys, steps, ipar, fpar, npar, rast
         if sigma > 0.0:  # the draws in a loop of their own, then step, displacement, cost
             for lane in range(BLOCK):
                 zx[lane], zy[lane] = normal_pair(keys[lane], ctr)
+        if sigma > 0.0 and diag:  # a diagonal Q: the stage cost without its zero products
+            for lane in range(BLOCK):
+                x, y, vx, vy = _lane_step(xs[lane], ys[lane], vxs[lane], vys[lane],
+                                          tx[lane], ty[lane], tw[lane], dt, vmax, eps2)
+                x += sigma * zx[lane]
+                y += sigma * zy[lane]
+                xs[lane] = x
+                ys[lane] = y
+                vxs[lane] = vx
+                vys[lane] = vy
+                Js[lane] += dt * _quad_diag(q0, q1, q2, q3, x - g0, y - g1, vx - g2, vy - g3)
+        elif sigma > 0.0:
             for lane in range(BLOCK):
                 x, y, vx, vy = _lane_step(xs[lane], ys[lane], vxs[lane], vys[lane],
                                           tx[lane], ty[lane], tw[lane], dt, vmax, eps2)
@@ -367,8 +387,8 @@ def rollout_noisy(starts, nidx, nseed, npar, ipar, fpar, raster, rbox, sens, tab
                 cand_xyw[r, q] = acts[cands[q], r]
         ocodes = np.full(BLOCK, -1, np.int64)
         oacts = np.full(BLOCK, -1, np.int64)
-        ld = np.empty((src.shape[0], BLOCK))
-        ld1 = np.empty(src.shape[0])
+        ld = np.zeros((padded_rows(src.shape[0]), BLOCK))
+        ld1 = np.zeros(padded_rows(src.shape[0]))
         cb = np.empty(BLOCK, np.int64)
         co = np.empty(BLOCK, np.int64)
         for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):
@@ -515,7 +535,7 @@ def score_tables_noisy(starts, nseed, npar, sens, modes, direct, node_keys, node
         prev = np.empty(BLOCK, np.int64)
         act = np.empty(BLOCK, np.int64)
         d2 = np.empty((src.shape[0], BLOCK))
-        ld = np.empty((src.shape[0], BLOCK))
+        ld = np.zeros((padded_rows(src.shape[0]), BLOCK))
         for b in range(nblocks):
             i0 = b * BLOCK
             m = min(BLOCK, n - i0)

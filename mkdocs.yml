@@ -31,6 +31,7 @@ nav:
       - Synthesis and design: api/synthesis.md
       - Reproduction and benchmark: api/pipeline.md
       - Design-space exploration: api/explore.md
+      - A noisy world: api/noise.md
 
 # strict builds fail on any of these: a broken link or anchor, a page missing from the nav
 validation:

@@ -65,6 +65,12 @@ _LAZY = {
     "explore_designs": "cyberfree.explore.sweep",
     "design_space": "cyberfree.explore.space",
     "export_stored": "cyberfree.explore.export",
+    "with_noise": "cyberfree.noise",
+    "load_design_file": "cyberfree.robust",
+    "built_policy": "cyberfree.robust",
+    "score_policy": "cyberfree.robust",
+    "robustness_curve": "cyberfree.robust",
+    "failure_scores": "cyberfree.robust",
 }
 #: public names that differ from the name in their module
 _ALIASES = {"explore_designs": "explore"}
@@ -79,7 +85,8 @@ def __getattr__(name: str):
 
 __all__ = [
     "actuation_first", "chattering_policy", "continuous_region_policy", "design_space",
-    "explore_designs", "export_stored", "project",
+    "explore_designs", "export_stored", "project", "with_noise", "load_design_file",
+    "built_policy", "score_policy", "robustness_curve", "failure_scores",
     "project_design", "run_bench", "run_reproduction", "sensing_first",
     "MPC", "Comparator", "ContinuousMPC", "ContinuousRegionPolicy", "Evaluation", "FixedMode",
     "GraphEntropy", "MemoryLimitError", "Plan", "Policy", "RasterPolicy", "Reference", "RegionMap",

@@ -580,6 +580,53 @@ def _rollout_raster(starts, steps, fpar, raster, rbox, acts, goal, Q, P1):
     return cost, final, taken
 
 
+@njit(cache=True, inline="always")
+def _record_step(traj, traj_act, hist, c, hbox, i0, m, k, xs, ys, vxs, vys, acc, live,
+                 do_traj, do_hist):
+    """What a recording rollout keeps of step k: states and actuators, occupancy counts."""
+    if do_traj:
+        for lane in range(m):
+            traj[i0 + lane, k + 1, 0] = xs[lane]
+            traj[i0 + lane, k + 1, 1] = ys[lane]
+            traj[i0 + lane, k + 1, 2] = vxs[lane]
+            traj[i0 + lane, k + 1, 3] = vys[lane]
+            traj_act[i0 + lane, k] = acc[lane]
+    if do_hist:
+        for lane in range(m):
+            if live[lane]:
+                _bin(hist, c, xs[lane], ys[lane], hbox)
+
+
+@njit(cache=True, inline="always")
+def _finish_lanes(cost, final, taken, i0, m, xs, ys, vxs, vys, Js, live, done_at, goalmode,
+                  steps, fpar, goal, P1):
+    """Final states, costs and steps taken of a block's m lanes: episode cost with the
+    terminal term, or in goal mode the time to the goal (docs/method.md §8.1)."""
+    dt = fpar[F_DT]
+    delta2 = fpar[F_DELTA] ** 2
+    for lane in range(m):
+        i = i0 + lane
+        final[i, 0] = xs[lane]
+        final[i, 1] = ys[lane]
+        final[i, 2] = vxs[lane]
+        final[i, 3] = vys[lane]
+        if goalmode:
+            if live[lane]:
+                d2 = (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2
+                if d2 < delta2:
+                    done_at[lane] = steps
+                    cost[i] = steps * dt
+                else:
+                    cost[i] = steps * dt + fpar[F_PENALTY] * np.sqrt(d2)
+            else:
+                cost[i] = done_at[lane] * dt
+            taken[i] = done_at[lane]
+        else:
+            cost[i] = Js[lane] + _quad(P1, xs[lane] - goal[0], ys[lane] - goal[1],
+                                       vxs[lane] - goal[2], vys[lane] - goal[3])
+            taken[i] = steps
+
+
 @njit(cache=True, parallel=True)
 def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, oinside, acts,
             cands, hold, goal, Q, P1, hbox, hist, traj, traj_act):
@@ -707,36 +754,8 @@ def rollout(starts, ipar, fpar, raster, rbox, sens, table, src, osens, oinside, 
                             xs[lane], ys[lane], vxs[lane], vys[lane], ax, ay, dt, vmax)
                         Js[lane] += dt * _quad(Q, xs[lane] - goal[0], ys[lane] - goal[1],
                                                vxs[lane] - goal[2], vys[lane] - goal[3])
-                if do_traj:
-                    for lane in range(m):
-                        traj[i0 + lane, k + 1, 0] = xs[lane]
-                        traj[i0 + lane, k + 1, 1] = ys[lane]
-                        traj[i0 + lane, k + 1, 2] = vxs[lane]
-                        traj[i0 + lane, k + 1, 3] = vys[lane]
-                        traj_act[i0 + lane, k] = acc[lane]
-                if do_hist:
-                    for lane in range(m):
-                        if live[lane]:
-                            _bin(hist, c, xs[lane], ys[lane], hbox)
-            for lane in range(m):
-                i = i0 + lane
-                final[i, 0] = xs[lane]
-                final[i, 1] = ys[lane]
-                final[i, 2] = vxs[lane]
-                final[i, 3] = vys[lane]
-                if goalmode:
-                    if live[lane]:
-                        d2 = (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2
-                        if d2 < delta2:
-                            done_at[lane] = steps
-                            cost[i] = steps * dt
-                        else:
-                            cost[i] = steps * dt + fpar[F_PENALTY] * np.sqrt(d2)
-                    else:
-                        cost[i] = done_at[lane] * dt
-                    taken[i] = done_at[lane]
-                else:
-                    cost[i] = Js[lane] + _quad(P1, xs[lane] - goal[0], ys[lane] - goal[1],
-                                               vxs[lane] - goal[2], vys[lane] - goal[3])
-                    taken[i] = steps
+                _record_step(traj, traj_act, hist, c, hbox, i0, m, k, xs, ys, vxs, vys, acc,
+                             live, do_traj, do_hist)
+            _finish_lanes(cost, final, taken, i0, m, xs, ys, vxs, vys, Js, live, done_at,
+                          goalmode, steps, fpar, goal, P1)
     return cost, final, taken

@@ -28,7 +28,6 @@ from .kernels import (
     F_DELTA,
     F_DT,
     F_EPS,
-    F_PENALTY,
     F_VMAX,
     I_BASE,
     I_GOALMODE,
@@ -39,11 +38,13 @@ from .kernels import (
     _accel,
     _bin,
     _choose,
+    _finish_lanes,
     _fsign,
     _is_diagonal,
     _lane_step,
     _quad,
     _quad_diag,
+    _record_step,
     _retire_arrived,
     _step,
 )
@@ -452,38 +453,10 @@ def rollout_noisy(starts, nidx, nseed, npar, ipar, fpar, raster, rbox, sens, tab
                             ys[lane] += sigma * z1
                         Js[lane] += dt * _quad(Q, xs[lane] - goal[0], ys[lane] - goal[1],
                                                vxs[lane] - goal[2], vys[lane] - goal[3])
-                if do_traj:
-                    for lane in range(m):
-                        traj[i0 + lane, k + 1, 0] = xs[lane]
-                        traj[i0 + lane, k + 1, 1] = ys[lane]
-                        traj[i0 + lane, k + 1, 2] = vxs[lane]
-                        traj[i0 + lane, k + 1, 3] = vys[lane]
-                        traj_act[i0 + lane, k] = acc[lane]
-                if do_hist:
-                    for lane in range(m):
-                        if live[lane]:
-                            _bin(hist, c, xs[lane], ys[lane], hbox)
-            for lane in range(m):
-                i = i0 + lane
-                final[i, 0] = xs[lane]
-                final[i, 1] = ys[lane]
-                final[i, 2] = vxs[lane]
-                final[i, 3] = vys[lane]
-                if goalmode:
-                    if live[lane]:
-                        d2 = (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2
-                        if d2 < delta2:
-                            done_at[lane] = steps
-                            cost[i] = steps * dt
-                        else:
-                            cost[i] = steps * dt + fpar[F_PENALTY] * np.sqrt(d2)
-                    else:
-                        cost[i] = done_at[lane] * dt
-                    taken[i] = done_at[lane]
-                else:
-                    cost[i] = Js[lane] + _quad(P1, xs[lane] - goal[0], ys[lane] - goal[1],
-                                               vxs[lane] - goal[2], vys[lane] - goal[3])
-                    taken[i] = steps
+                _record_step(traj, traj_act, hist, c, hbox, i0, m, k, xs, ys, vxs, vys, acc,
+                             live, do_traj, do_hist)
+            _finish_lanes(cost, final, taken, i0, m, xs, ys, vxs, vys, Js, live, done_at,
+                          goalmode, steps, fpar, goal, P1)
     return cost, final, taken
 
 

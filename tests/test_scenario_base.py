@@ -111,7 +111,7 @@ IDENTITY = np.eye(4).tolist()
      "cost.Q: must be positive semi-definite"),
     (_cost([1.0, 0.0, 1.0, 1.0]), "cost.Q: position weights"),
     (_cost([1.0, 1.0, -0.5, 1.0]), "cost.Q: must be positive semi-definite"),
-    (lambda d: d["cost"].update(P1=[[1, 2], [3]]), "cost.P1: must be a length-4"),
+    (lambda d: d["cost"].update(P1=[[1, 2], [3]]), "cost.P1: must be a length-d diagonal"),
     (lambda d: d["cost"].update(P1=[1e300, 1.0, 1.0, 1.0]), "cost.P1.0: Input should be less"),
     (_cost([[1e13, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]]),
      "cost.Q.0.0: Input should be less"),

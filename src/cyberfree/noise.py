@@ -27,19 +27,24 @@ class NoiseModel:
     sensor: float = 0.0
     fail: tuple[int, ...] = ()
     seed: int = 0
+    rotation: float = 0.0
 
     @property
     def quiet(self) -> bool:
         """Nothing noisy: the noiseless kernels give the numbers, bit for bit."""
-        return self.diffusion == 0.0 and self.sensor == 0.0 and not self.fail
+        return (self.diffusion == 0.0 and self.sensor == 0.0 and not self.fail
+                and self.rotation == 0.0)
 
     def step_sigma(self, dt: float) -> float:
         """Standard deviation of one step's displacement per axis, sqrt(2·D·dt)."""
         return math.sqrt(2.0 * self.diffusion * dt)
 
     def to_dict(self) -> dict:
-        return {"diffusion": self.diffusion, "sensor": self.sensor, "fail": list(self.fail),
-                "seed": self.seed}
+        out = {"diffusion": self.diffusion, "sensor": self.sensor, "fail": list(self.fail),
+               "seed": self.seed}
+        if self.rotation:
+            out["rotation"] = self.rotation
+        return out
 
 
 def noise_of(scn: Scenario) -> NoiseModel:
@@ -48,7 +53,7 @@ def noise_of(scn: Scenario) -> NoiseModel:
     if scn.noise is None:
         return NoiseModel(seed=seed)
     return NoiseModel(float(scn.noise.diffusion), float(scn.noise.sensor),
-                      tuple(int(i) for i in scn.noise.fail), seed)
+                      tuple(int(i) for i in scn.noise.fail), seed, float(scn.noise.rotation))
 
 
 def check_level(value: float, option: str) -> float:
@@ -61,17 +66,18 @@ def check_level(value: float, option: str) -> float:
 
 def parse_fail(text: str, scn: Scenario, option: str = "--fail") -> tuple[int, ...]:
     """``"3"`` or ``"1,4"`` → actuator ids, each an existing actuator, each once."""
+    n_act = len(scn.cell_model.actuator_labels(scn))
     parts = [p.strip() for p in str(text).split(",") if p.strip()]
     if not parts:
         raise ValueError(f"{option} must list actuator ids such as 3 or 1,4; got {text!r}")
     ids = []
     for p in parts:
         if not p.isdigit():
-            raise ValueError(f"{option}: {p!r} is not an actuator id (1..{scn.n_sources})")
+            raise ValueError(f"{option}: {p!r} is not an actuator id (1..{n_act})")
         i = int(p)
-        if not 1 <= i <= scn.n_sources:
+        if not 1 <= i <= n_act:
             raise ValueError(f"{option}: actuator {i} does not exist; actuators are "
-                             f"1..{scn.n_sources}")
+                             f"1..{n_act}")
         ids.append(i)
     if len(set(ids)) != len(ids):
         raise ValueError(f"{option} must list each actuator once; got {text!r}")
@@ -79,17 +85,20 @@ def parse_fail(text: str, scn: Scenario, option: str = "--fail") -> tuple[int, .
 
 
 def with_noise(scn: Scenario, *, diffusion: float | None = None, sensor: float | None = None,
-               fail: Sequence[int] | None = None, seed: int | None = None) -> Scenario:
+               fail: Sequence[int] | None = None, seed: int | None = None,
+               rotation: float | None = None) -> Scenario:
     """``scn`` with some noise values replaced (None keeps the scenario's); validated again.
 
     Replacing nothing returns ``scn`` itself, so its fingerprint and caches stay.
     """
-    if diffusion is None and sensor is None and fail is None and seed is None:
+    if diffusion is None and sensor is None and fail is None and seed is None \
+            and rotation is None:
         return scn
     cur = noise_of(scn)
     table = {"diffusion": cur.diffusion if diffusion is None else float(diffusion),
              "sensor": cur.sensor if sensor is None else float(sensor),
-             "fail": list(cur.fail if fail is None else (int(i) for i in fail))}
+             "fail": list(cur.fail if fail is None else (int(i) for i in fail)),
+             "rotation": cur.rotation if rotation is None else float(rotation)}
     changes: dict = {"noise": table}
     if seed is not None:
         changes["seeds"] = {"noise": int(seed)}
@@ -100,11 +109,7 @@ def with_noise(scn: Scenario, *, diffusion: float | None = None, sensor: float |
 
 
 def physical_actuators(scn: Scenario, acts: np.ndarray, fail: Sequence[int]) -> np.ndarray:
-    """``acts`` as the world applies them: every row attracting to a broken source's
-    position has weight 0 (no force). The policy and any MPC prediction keep ``acts``."""
-    out = np.array(acts, dtype=np.float64, copy=True)
-    xy = scn.source_xy
-    for i in fail:
-        at = (out[:, 0] == xy[i - 1, 0]) & (out[:, 1] == xy[i - 1, 1]) & (out[:, 2] != 0.0)
-        out[at, 2] = 0.0
-    return np.ascontiguousarray(out)
+    """``acts`` as the world applies them with actuators ``fail`` broken (the cell model's
+    rule; for the paper's cell every row attracting to a broken source's position has
+    weight 0). The policy and any MPC prediction keep ``acts``."""
+    return scn.cell_model.broken_rows(scn, acts, fail)

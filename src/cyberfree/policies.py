@@ -34,11 +34,9 @@ _I32 = np.int32
 
 
 def mode_actuators(scn: Scenario) -> np.ndarray:
-    """Actuator rows of the discrete modes: row 0 is σ0, row n is source n (docs/method.md §1)."""
-    acts = np.zeros((scn.n_sources + 1, 3))
-    acts[1:, :2] = scn.source_xy
-    acts[1:, 2] = 1.0
-    return acts
+    """Rows of the cell's discrete modes, row 0 σ0 (docs/models.md); for the paper's cell
+    row n attracts to source n, ``(x, y, 1)`` (docs/method.md §1)."""
+    return np.ascontiguousarray(scn.cell_model.mode_rows(scn), dtype=np.float64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,8 +88,8 @@ class FixedMode(Policy):
     mode: int = 0
 
     def plan(self, scn: Scenario) -> Plan:
-        if not 0 <= self.mode <= scn.n_sources:
-            raise ValueError(f"mode must be in 0..{scn.n_sources}; got {self.mode}")
+        if not 0 <= self.mode < scn.n_modes:
+            raise ValueError(f"mode must be in 0..{scn.n_modes - 1}; got {self.mode}")
         return Plan(base=K.BASE_RASTER, acts=mode_actuators(scn),
                     raster=np.full((1, 1), self.mode, _I32))
 
@@ -130,8 +128,8 @@ class RasterPolicy(Policy):
         return np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)
 
     def plan(self, scn: Scenario) -> Plan:
-        if self.modes.min() < 0 or self.modes.max() > scn.n_sources:
-            raise ValueError(f"raster modes must be in 0..{scn.n_sources}")
+        if self.modes.min() < 0 or self.modes.max() >= scn.n_modes:
+            raise ValueError(f"raster modes must be in 0..{scn.n_modes - 1}")
         return Plan(base=K.BASE_RASTER, acts=mode_actuators(scn), raster=self.modes,
                     rbox=_raster_box(self.bounds, self.shape))
 
@@ -209,6 +207,9 @@ class ContinuousRegionPolicy(_SensedPolicy):
             int(k): (float(v[0]), float(v[1])) for k, v in dict(self.locations).items()})
 
     def plan(self, scn: Scenario) -> Plan:
+        if not scn.cell_model.continuous_actuation:
+            raise ValueError(f"continuous actuation (a source anywhere) is the point cell's; "
+                             f"the {scn.cell_model.kind} cell acts through its modes")
         codes = sorted(self.locations)
         acts = np.zeros((len(codes) + 1, 3))
         for k, code in enumerate(codes):

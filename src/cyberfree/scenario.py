@@ -80,8 +80,26 @@ class Sources(_Section):
                          Field(min_length=1, max_length=MAX_SOURCES)]
 
 
+#: most state coordinates of a cell model
+MAX_DIM = 16
+
+
 class Goal(_Section):
-    state: Annotated[list[Coord], Field(min_length=4, max_length=4)]
+    """The goal state, one value per state coordinate of the cell model."""
+
+    state: Annotated[list[Coord], Field(min_length=2, max_length=MAX_DIM)]
+
+
+class ModelTable(BaseModel):
+    """``[model]``: which cell (``kind``) and its parameters, validated by the model
+    (docs/models.md). Absent, the paper's point cell."""
+
+    model_config = ConfigDict(extra="allow", frozen=True, strict=True)
+    kind: Annotated[str, Field(min_length=1)] = "point"
+
+    @property
+    def params(self) -> dict[str, Any]:
+        return dict(self.model_extra or {})
 
 
 class Dynamics(_Section):
@@ -103,11 +121,15 @@ class Cost(_Section):
     @classmethod
     def _shape(cls, value: Any) -> Any:
         try:
-            shape = f"shape {np.asarray(value, dtype=float).shape}"
+            shape = np.asarray(value, dtype=float).shape
         except ValueError:
-            shape = "rows of unequal length"
-        if shape not in ("shape (4,)", "shape (4, 4)"):
-            raise ValueError(f"must be a length-4 diagonal or a 4x4 matrix; got {shape}")
+            shape = None
+        if shape is None or len(shape) not in (1, 2) or not 2 <= shape[0] <= MAX_DIM \
+                or (len(shape) == 2 and shape[0] != shape[1]):
+            # the cell's own dimension is checked with the scenario, where its model is known
+            got = "rows of unequal length" if shape is None else f"shape {shape}"
+            raise ValueError(f"must be a length-d diagonal or a dxd matrix (d = the cell's "
+                             f"state, 4 for the paper's cell); got {got}")
         m = _as_matrix(value)
         scale = max(float(np.abs(m).max()), 1.0)
         if not np.allclose(m, m.T, rtol=0.0, atol=1e-12 * scale):
@@ -159,10 +181,12 @@ MAX_NOISE = 1e6
 
 class Noise(_Section):
     """The optional noisy world (docs/method.md §1.1): translational diffusion D, receptor
-    log-noise s on every concentration, and broken actuators (1-based source ids)."""
+    log-noise s on every concentration, rotational diffusion D_r of a cell with a heading,
+    and broken actuators (1-based ids of the cell's actuators)."""
 
     diffusion: Annotated[float, Field(ge=0, le=MAX_NOISE, allow_inf_nan=False)] = 0.0
     sensor: Annotated[float, Field(ge=0, le=MAX_NOISE, allow_inf_nan=False)] = 0.0
+    rotation: Annotated[float, Field(ge=0, le=MAX_NOISE, allow_inf_nan=False)] = 0.0
     fail: list[Annotated[int, Field(ge=1)]] = Field(default_factory=list)
 
     @field_validator("fail")
@@ -185,6 +209,7 @@ class Scenario(_Section):
     sources: Sources
     goal: Goal
     dynamics: Dynamics
+    model: ModelTable | None = None
     cost: Cost
     mpc: MPC
     montecarlo: MonteCarlo
@@ -193,9 +218,25 @@ class Scenario(_Section):
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
-        if self.noise is not None and self.noise.fail and max(self.noise.fail) > self.n_sources:
+        cell = self.cell_model
+        d = cell.dim
+        for name in ("Q", "P1"):
+            shape = np.asarray(getattr(self.cost, name), dtype=float).shape
+            if shape not in ((d,), (d, d)):
+                raise ValueError(f"cost.{name}: must be a length-{d} diagonal or a {d}x{d} "
+                                 f"matrix (the {cell.kind} cell's state "
+                                 f"{', '.join(cell.state_names)}); got shape {shape}")
+        if len(self.goal.state) != d:
+            raise ValueError(f"goal.state: must give the {d} coordinates of the {cell.kind} "
+                             f"cell's state ({', '.join(cell.state_names)}); got "
+                             f"{len(self.goal.state)}")
+        n_act = len(cell.actuator_labels(self))
+        if self.noise is not None and self.noise.fail and max(self.noise.fail) > n_act:
             raise ValueError(f"noise.fail: actuator {max(self.noise.fail)} does not exist; "
-                             f"actuators are 1..{self.n_sources}")
+                             f"actuators are 1..{n_act}")
+        if self.noise is not None and self.noise.rotation and "rotation" not in cell.noise_keys:
+            raise ValueError(f"noise.rotation: the {cell.kind} cell has no heading to turn; "
+                             "leave it out or 0")
         (x0, x1), (y0, y1) = self.workspace.x, self.workspace.y
         gx, gy = self.goal.state[:2]
         if not (x0 <= gx <= x1 and y0 <= gy <= y1):
@@ -235,6 +276,29 @@ class Scenario(_Section):
         return self
 
     # Numeric views -------------------------------------------------------------------
+    @cached_property
+    def cell_model(self) -> Any:
+        """The cell model (:mod:`cyberfree.models`) of the ``[model]`` table."""
+        from .models import model_class
+
+        table = self.model or ModelTable()
+        cls = model_class(table.kind)
+        try:
+            return cls.from_table(table.params)
+        except ValidationError as err:
+            first = err.errors()[0]
+            loc = ".".join(str(p) for p in first["loc"])
+            msg = first["msg"].removeprefix("Value error, ")
+            if first["type"] == "extra_forbidden":
+                raise ValueError(f"model.{loc}: unknown parameter of the {table.kind} "
+                                 "cell") from None
+            raise ValueError(f"model.{loc}: {msg} (got {first.get('input')!r})") from None
+
+    @property
+    def n_modes(self) -> int:
+        """Discrete modes of the cell, σ0 included."""
+        return self.cell_model.n_modes(self)
+
     @property
     def n_sources(self) -> int:
         return len(self.sources.positions)
@@ -289,6 +353,10 @@ class Scenario(_Section):
             del data["noise"]
         if isinstance(data.get("seeds"), dict) and data["seeds"].get("noise", 0) is None:
             del data["seeds"]["noise"]
+        if "model" in data and (data["model"] is None or data["model"] == {"kind": "point"}):
+            del data["model"]  # the paper's cell, named or not: the same scenario
+        if isinstance(data.get("noise"), dict) and data["noise"].get("rotation") == 0.0:
+            del data["noise"]["rotation"]
         return data
 
     def with_changes(self, **sections: dict[str, Any]) -> Scenario:
@@ -351,7 +419,7 @@ def _validate(data: dict[str, Any], source: str) -> Scenario:
         raise ScenarioError(_format_error(err, source)) from None
 
 
-BUILTIN = ("paper", "large")
+BUILTIN = ("paper", "large", "janus")
 
 
 def merge_tables(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:

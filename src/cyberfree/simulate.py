@@ -15,6 +15,7 @@ import numpy as np
 
 from . import kernels as K
 from .memory import check_memory, rollout_bytes
+from .models.point import PointCell
 from .noise import noise_of, physical_actuators
 from .policies import Plan, Policy, mode_actuators
 from .scenario import Scenario
@@ -24,16 +25,19 @@ __all__ = ["RolloutResult", "rollout", "initial_conditions", "kernel_args"]
 
 
 def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
-    """``n`` starts uniform in the workspace at rest, from ``seed`` (docs/method.md §5.3)."""
+    """``n`` starts uniform in the workspace, the other coordinates from the cell model (at
+    rest for the paper's cell), from ``seed`` (docs/method.md §5.3)."""
     if n <= 0:
         raise ValueError(f"n must be a positive count; got {n}")
     check_memory(rollout_bytes(n, 0, record=False), f"{n} starts",
                  "the number of trajectories (--n, montecarlo.n_*)")
     rng = np.random.default_rng(seed)
     (x0, x1), (y0, y1) = scn.bounds
-    starts = np.zeros((n, 4))
+    cell = scn.cell_model
+    starts = np.zeros((n, cell.dim))
     starts[:, 0] = rng.uniform(x0, x1, n)
     starts[:, 1] = rng.uniform(y0, y1, n)
+    starts[:, 2:] = cell.sample_rest(rng, n)
     return starts
 
 
@@ -45,7 +49,7 @@ class RolloutResult:
     final: np.ndarray
     steps_taken: np.ndarray
     histogram: np.ndarray | None = None  # (gx, gy) counts of visited positions
-    states: np.ndarray | None = None  # (n, steps+1, 4)
+    states: np.ndarray | None = None  # (n, steps+1, d)
     actuators: np.ndarray | None = None  # (n, steps) actuator index applied at each step
 
     @property
@@ -91,8 +95,8 @@ def _with_inside(scn: Scenario, plan: Plan, n: int, sensors: Sequence[Comparator
         raise ValueError(f"inside codes and targets need one entry per start ({n})")
     if targets.ndim == 1:  # discrete modes
         modes = targets.astype(np.int64)
-        if modes.min(initial=0) < 0 or modes.max(initial=0) > scn.n_sources:
-            raise ValueError(f"inside modes must be in 0..{scn.n_sources}")
+        if modes.min(initial=0) < 0 or modes.max(initial=0) >= scn.n_modes:
+            raise ValueError(f"inside modes must be in 0..{scn.n_modes - 1}")
         extra, index = mode_actuators(scn), modes
     elif targets.shape == (n, 2):  # source locations: one actuator per distinct location
         locations, index = np.unique(targets.astype(np.float64), axis=0, return_inverse=True)
@@ -103,6 +107,49 @@ def _with_inside(scn: Scenario, plan: Plan, n: int, sensors: Sequence[Comparator
     plan = replace(plan, acts=np.concatenate([plan.acts, extra]),
                    osens=sensor_pairs(sensors), override=True)
     return plan, oinside
+
+
+def noise_indices(n: int, first_index: int, noise_index: np.ndarray | None) -> np.ndarray:
+    """The index each of n trajectories draws its noise as (docs/method.md §1.1)."""
+    nidx = (np.arange(n, dtype=np.int64) + int(first_index) if noise_index is None
+            else np.ascontiguousarray(noise_index, dtype=np.int64))
+    if nidx.shape != (n,) or (n and nidx.min() < 0):
+        raise ValueError(f"noise_index must hold one index >= 0 per start ({n})")
+    return nidx
+
+
+def model_noise(scn: Scenario) -> tuple[np.ndarray, np.ndarray, int]:
+    """A model's step parameters, its noise vector and its pair stride (docs/models.md §2)."""
+    from .models.generic import pair_stride
+
+    cell = scn.cell_model
+    noise = noise_of(scn)
+    par = np.ascontiguousarray(cell.step_parameters(scn, noise), dtype=np.float64)
+    draws = noise.diffusion > 0.0 or noise.rotation > 0.0
+    npar = np.array([noise.sensor, float(draws), float(cell.n_noise)])
+    return par, npar, pair_stride(cell.n_noise)
+
+
+def _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr, hbox, hist, traj,
+                   traj_act, first_index, noise_index, codes=None):
+    """The rollout of a cell model other than the paper's, through its generated kernels."""
+    from .models.compile import kernels_for
+
+    cell = scn.cell_model
+    if plan.base == K.BASE_MPC_MIG:
+        raise ValueError(f"the SAC-style MPC (rule 'mig') is the point cell's; use the "
+                         f"exhaustive MPC with the {cell.kind} cell")
+    noise = noise_of(scn)
+    par, npar, stride = model_noise(scn)
+    nidx = noise_indices(len(starts), first_index, noise_index)
+    prows = cell.broken_rows(scn, acts, noise.fail) if noise.fail else acts
+    gk = kernels_for(type(cell))
+    return gk.rollout(
+        starts, nidx, np.uint64(noise.seed), npar, stride, args["ipar"], args["fpar"], par,
+        plan.raster, plan.rbox, plan.sens, plan.table, args["src"], plan.osens, oinside, acts,
+        np.ascontiguousarray(prows), plan.cands, hold_arr, args["goal"], args["Q"],
+        args["P1"], hbox, hist, traj, traj_act,
+        np.zeros((0, 1), np.int64) if codes is None else codes)
 
 
 def rollout(
@@ -121,7 +168,7 @@ def rollout(
     first_index: int = 0,
     noise_index: np.ndarray | None = None,
 ) -> RolloutResult:
-    """Simulate ``policy`` from every row of ``starts`` (n, 4) in one compiled call.
+    """Simulate ``policy`` from every row of ``starts`` (n, d) in one compiled call.
 
     The scenario's noise (docs/method.md §1.1) applies; a quiet one runs the noiseless kernel.
 
@@ -144,7 +191,8 @@ def rollout(
         ``first_index``): rows that repeat a start with another held mode may share its noise.
     """
     plan = policy if isinstance(policy, Plan) else policy.plan(scn)
-    starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 4))
+    d = scn.cell_model.dim
+    starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, d))
     n = len(starts)
     oinside = np.zeros((0, 2), np.int64)
     if inside is not None:
@@ -171,14 +219,18 @@ def rollout(
         hist = np.zeros((0, 1, 1), np.int64)
         hbox = np.zeros(4)
     if record:
-        traj = np.empty((n, nsteps + 1, 4))
+        traj = np.empty((n, nsteps + 1, d))
         traj_act = np.empty((n, nsteps), np.int32)
     else:
-        traj = np.empty((0, 1, 4))
+        traj = np.empty((0, 1, d))
         traj_act = np.empty((0, 1), np.int32)
     noise = noise_of(scn)
     acts = np.ascontiguousarray(plan.acts)
-    if noise.quiet:
+    if not isinstance(scn.cell_model, PointCell):
+        cost, final, taken = _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr,
+                                            hbox, hist, traj, traj_act, first_index,
+                                            noise_index)
+    elif noise.quiet:
         cost, final, taken = K.rollout(
             starts, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table,
             args["src"], plan.osens, oinside, acts,
@@ -188,10 +240,7 @@ def rollout(
         from .noise_kernels import rollout_noisy
 
         npar = np.array([noise.step_sigma(scn.dt), noise.sensor])
-        nidx = (np.arange(n, dtype=np.int64) + int(first_index) if noise_index is None
-                else np.ascontiguousarray(noise_index, dtype=np.int64))
-        if nidx.shape != (n,) or (n and nidx.min() < 0):
-            raise ValueError(f"noise_index must hold one index >= 0 per start ({n})")
+        nidx = noise_indices(n, first_index, noise_index)
         cost, final, taken = rollout_noisy(
             starts, nidx, np.uint64(noise.seed), npar, args["ipar"],
             args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table, args["src"],

@@ -1,0 +1,134 @@
+"""The cell-model protocol (docs/models.md): what a cell is, for every algorithm of cyberfree.
+
+A model declares its state (the first two coordinates are the position that regions,
+rasters and the KL histogram read), its physical actuators and the modes they make (row 0
+is σ0, nothing on), a step function compiled with numba, its parameters with validation,
+and optionally the Jacobian of its step. Kernels are generated for the model
+(:mod:`cyberfree.models.kernels`), so its step runs inside the compiled lockstep loop.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+if TYPE_CHECKING:
+    from ..noise import NoiseModel
+    from ..scenario import Scenario
+
+__all__ = ["CellModel", "ModelParams"]
+
+
+class ModelParams(BaseModel):
+    """Base of a model's parameters: strict, frozen, no unknown keys (the ``[model]`` table)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+class CellModel(ABC):
+    """A cell: state, modes, compiled step and parameters.
+
+    Subclasses set the class attributes and implement :meth:`mode_rows`,
+    :meth:`mode_names` and :meth:`step_parameters`. ``step`` is a numba ``@njit`` function
+    ``step(s, row, par, z, out)``: from state ``s`` (d,) under mode row ``row`` with the
+    float vector ``par`` (from :meth:`step_parameters`) and ``n_noise`` standard normal
+    draws ``z`` (zeros when the world is quiet, and in every prediction), write the next
+    state into ``out`` (d,). ``jacobian``, when given, is ``jacobian(s, row, par, out)``
+    writing ∂step/∂s (d, d) at z = 0; the mode insertion gradient then uses the adjoint,
+    otherwise finite differences of the simulated cost.
+    """
+
+    #: the name a scenario's ``[model] kind`` uses
+    kind: ClassVar[str]
+    #: state coordinates; the first two are the position (x, y)
+    state_names: ClassVar[tuple[str, ...]]
+    #: physical actuators, 1-based in ``noise.fail`` and in the explore design space
+    actuator_names: ClassVar[tuple[str, ...]]
+    #: standard normal draws per step the step function reads
+    n_noise: ClassVar[int] = 0
+    #: the parameters of the ``[model]`` table (a :class:`ModelParams` subclass)
+    Params: ClassVar[type[ModelParams]] = ModelParams
+    #: the compiled step, ``step(s, row, par, z, out)``
+    step: ClassVar[Callable[..., None]]
+    #: the compiled Jacobian ∂step/∂s, ``jacobian(s, row, par, out)``, or None
+    jacobian: ClassVar[Callable[..., None] | None] = None
+    #: a mode row may be any attraction point (sensing first, continuous MPC)
+    continuous_actuation: ClassVar[bool] = False
+    #: noise keys of the ``[noise]`` table the model reads, besides ``sensor`` and ``fail``
+    noise_keys: ClassVar[tuple[str, ...]] = ("diffusion",)
+
+    def __init__(self, params: ModelParams | None = None) -> None:
+        self.params = self.Params() if params is None else params
+
+    @classmethod
+    def from_table(cls, table: dict[str, Any]) -> CellModel:
+        """The model with the parameters of a ``[model]`` table (``kind`` removed);
+        pydantic's ValidationError names a bad field."""
+        return cls(cls.Params.model_validate(table))
+
+    # What a subclass provides ------------------------------------------------------------
+    @abstractmethod
+    def mode_rows(self, scn: Scenario) -> np.ndarray:
+        """The rows of the discrete modes (n_modes, k); row 0 is σ0."""
+
+    @abstractmethod
+    def mode_names(self, scn: Scenario) -> tuple[str, ...]:
+        """A short name per mode, in row order (figures, hardware, tables)."""
+
+    @abstractmethod
+    def step_parameters(self, scn: Scenario, noise: NoiseModel) -> np.ndarray:
+        """The float vector ``par`` the step reads: dt, the model's parameters, and the
+        scales of its noise draws (zero in a quiet world)."""
+
+    # Defaults a subclass may override ---------------------------------------------------
+    @property
+    def dim(self) -> int:
+        return len(self.state_names)
+
+    def actuator_labels(self, scn: Scenario) -> tuple[str, ...]:
+        """The physical actuators' names, 1-based in ``noise.fail`` and the design space."""
+        return self.actuator_names
+
+    def n_modes(self, scn: Scenario) -> int:
+        return len(self.mode_rows(scn))
+
+    def sample_rest(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """The coordinates past the position of ``n`` starts (n, d − 2); zeros by default
+        (no draw, so a model at rest keeps the random stream of the position draws)."""
+        return np.zeros((n, self.dim - 2))
+
+    def mode_uses(self, scn: Scenario) -> list[frozenset[int]]:
+        """The actuators (1-based) each mode needs, in row order; σ0 needs none. By default
+        mode i needs actuator i."""
+        return [frozenset()] + [frozenset({i}) for i in range(1, self.n_modes(scn))]
+
+    def broken_rows(self, scn: Scenario, rows: np.ndarray, fail: Sequence[int]) -> np.ndarray:
+        """``rows`` as the world applies them with actuators ``fail`` (1-based) broken: by
+        default, column ``i − 1`` of every row is zeroed for a broken actuator i."""
+        out = np.array(rows, dtype=np.float64, copy=True)
+        for i in fail:
+            out[:, i - 1] = 0.0
+        return np.ascontiguousarray(out)
+
+    def default_weights(self) -> np.ndarray:
+        """Diagonal of Q and P1 a scenario gets when it gives none: position only."""
+        w = np.zeros(self.dim)
+        w[:2] = 10.0
+        return w
+
+    def describe(self) -> str:
+        return (f"{self.kind}: state ({', '.join(self.state_names)}), actuators "
+                f"{', '.join(self.actuator_names)}")
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and other.params == self.params  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash((type(self), self.params))

@@ -1,0 +1,97 @@
+"""A steerable Janus swimmer (docs/models.md §3): an active Brownian particle that switches
+propulsion and torque.
+
+State (x, y, θ). Actuators: propulsion (speed v0 along the heading θ) and torque (turn rate
+±ω0). Modes: σ0 (off), 1 run, 2 run turning left, 3 run turning right; a row is
+``(u, w)`` with u ∈ {0, 1} the propulsion and w ∈ {−1, 0, 1} the torque. Thermal noise: the
+translational diffusion D_t (``noise.diffusion``) and the rotational diffusion D_r
+(``noise.rotation``), by Euler-Maruyama:
+``x ← x + dt·v0·u·cos θ + √(2 D_t dt)·ξx``, ``y`` alike with sin θ,
+``θ ← θ + dt·ω0·w + √(2 D_r dt)·ξθ``. Cost on position only.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Annotated
+
+import numpy as np
+from numba import njit
+from pydantic import Field
+
+from .base import CellModel, ModelParams
+
+if TYPE_CHECKING:
+    from ..noise import NoiseModel
+    from ..scenario import Scenario
+
+__all__ = ["JanusSwimmer", "JanusParams"]
+
+J_DT, J_V0, J_OMEGA0, J_SIGMA_T, J_SIGMA_R = range(5)
+
+
+@njit(cache=True, inline="always")
+def janus_step(s, row, par, z, out):
+    """Euler-Maruyama step of the active Brownian particle under mode row (u, w)."""
+    dt = par[J_DT]
+    speed = dt * par[J_V0] * row[0]
+    th = s[2]
+    out[0] = s[0] + speed * math.cos(th) + par[J_SIGMA_T] * z[0]
+    out[1] = s[1] + speed * math.sin(th) + par[J_SIGMA_T] * z[1]
+    out[2] = th + dt * par[J_OMEGA0] * row[1] + par[J_SIGMA_R] * z[2]
+
+
+@njit(cache=True, inline="always")
+def janus_jacobian(s, row, par, out):
+    """∂step/∂s at zero noise: the heading turns the displacement."""
+    speed = par[J_DT] * par[J_V0] * row[0]
+    out[:, :] = 0.0
+    out[0, 0] = 1.0
+    out[1, 1] = 1.0
+    out[2, 2] = 1.0
+    out[0, 2] = -speed * math.sin(s[2])
+    out[1, 2] = speed * math.cos(s[2])
+
+
+Speed = Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)]
+
+
+class JanusParams(ModelParams):
+    """v0: propulsion speed (the paper cell's vmax); omega0: turn rate of the torque (rad/s)."""
+
+    v0: Speed = 0.4
+    omega0: Speed = math.pi / 2
+
+
+class JanusSwimmer(CellModel):
+    """``[model] kind = "janus"``: the self-propelled, steerable swimmer."""
+
+    kind = "janus"
+    state_names = ("x", "y", "theta")
+    actuator_names = ("propulsion", "torque")
+    n_noise = 3
+    Params = JanusParams
+    step = janus_step
+    jacobian = janus_jacobian
+    noise_keys = ("diffusion", "rotation")
+
+    def mode_rows(self, scn: Scenario) -> np.ndarray:
+        return np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [1.0, -1.0]])
+
+    def mode_names(self, scn: Scenario) -> tuple[str, ...]:
+        return ("σ0", "run", "left", "right")
+
+    def mode_uses(self, scn: Scenario) -> list[frozenset[int]]:
+        return [frozenset(), frozenset({1}), frozenset({1, 2}), frozenset({1, 2})]
+
+    def step_parameters(self, scn: Scenario, noise: NoiseModel) -> np.ndarray:
+        p = self.params
+        return np.array([scn.dt, p.v0, p.omega0, math.sqrt(2.0 * noise.diffusion * scn.dt),
+                         math.sqrt(2.0 * noise.rotation * scn.dt)])
+
+    def sample_rest(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """Headings uniform on [0, 2π)."""
+        return rng.uniform(0.0, 2.0 * math.pi, (n, 1))
+
+    def default_weights(self) -> np.ndarray:
+        return np.array([10.0, 10.0, 0.0])

@@ -1,0 +1,110 @@
+"""The paper's cell (paper Sec. III; docs/method.md §1): a point mass pulled by chemical sources.
+
+State (x, y, vx, vy); mode 0 is σ0 and mode n attracts to source n, a row ``(x, y, w)``:
+acceleration ``w · (sign(x_s − x), sign(y_s − y)) / max(r, ε)²``, semi-implicit Euler with the
+speed clipped to vmax. Its arithmetic is that of :mod:`cyberfree.kernels`, which keeps
+hand-tuned lockstep loops for this cell (the paper's numbers, bit for bit).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numba import njit
+
+from ..kernels import _fsign, _lane_step
+from .base import CellModel
+
+if TYPE_CHECKING:
+    from ..noise import NoiseModel
+    from ..scenario import Scenario
+
+__all__ = ["PointCell"]
+
+P_DT, P_VMAX, P_EPS, P_SIGMA = range(4)
+
+
+@njit(cache=True, inline="always")
+def point_step(s, row, par, z, out):
+    """One semi-implicit Euler step towards the actuator row, then the diffusion σ·(ξx, ξy)."""
+    x, y, vx, vy = _lane_step(s[0], s[1], s[2], s[3], row[0], row[1], row[2], par[P_DT],
+                              par[P_VMAX], par[P_EPS] ** 2)
+    out[0] = x + par[P_SIGMA] * z[0]
+    out[1] = y + par[P_SIGMA] * z[1]
+    out[2] = vx
+    out[3] = vy
+
+
+@njit(cache=True, inline="always")
+def point_jacobian(s, row, par, out):
+    """∂step/∂s: the sign terms have zero derivative, 1/r² and the integrator do not; a
+    clipped speed has zero derivative (the exact adjoint of :mod:`cyberfree.kernels`)."""
+    dt = par[P_DT]
+    vmax = par[P_VMAX]
+    eps2 = par[P_EPS] ** 2
+    _, _, vx, vy = _lane_step(s[0], s[1], s[2], s[3], row[0], row[1], row[2], dt, vmax, eps2)
+    dx = row[0] - s[0]
+    dy = row[1] - s[1]
+    r2 = dx * dx + dy * dy
+    c = 2.0 * row[2] / (r2 * r2) if r2 > eps2 else 0.0
+    gx = 1.0 if abs(vx) < vmax else 0.0
+    gy = 1.0 if abs(vy) < vmax else 0.0
+    sx = _fsign(dx)
+    sy = _fsign(dy)
+    out[:, :] = 0.0
+    # rows of vx', vy' (∂a/∂p = w·sign·2·d/r⁴ with d = source − position)
+    out[2, 0] = gx * dt * c * sx * dx
+    out[2, 1] = gx * dt * c * sx * dy
+    out[2, 2] = gx
+    out[3, 0] = gy * dt * c * sy * dx
+    out[3, 1] = gy * dt * c * sy * dy
+    out[3, 3] = gy
+    for j in range(4):
+        out[0, j] = dt * out[2, j]
+        out[1, j] = dt * out[3, j]
+    out[0, 0] += 1.0
+    out[1, 1] += 1.0
+
+
+class PointCell(CellModel):
+    """The paper's synthetic cell: ``[model] kind = "point"``, the default; its speed limit
+    and ε are ``dynamics.vmax`` and ``dynamics.eps``."""
+
+    kind = "point"
+    state_names = ("x", "y", "vx", "vy")
+    actuator_names = ()  # one per source, named in actuator_labels
+    n_noise = 2
+    step = point_step
+    jacobian = point_jacobian
+    continuous_actuation = True
+
+    def actuator_labels(self, scn: Scenario) -> tuple[str, ...]:
+        return tuple(f"source {i}" for i in range(1, scn.n_sources + 1))
+
+    def mode_rows(self, scn: Scenario) -> np.ndarray:
+        acts = np.zeros((scn.n_sources + 1, 3))
+        acts[1:, :2] = scn.source_xy
+        acts[1:, 2] = 1.0
+        return acts
+
+    def mode_names(self, scn: Scenario) -> tuple[str, ...]:
+        return ("σ0",) + tuple(f"σ{i}" for i in range(1, scn.n_sources + 1))
+
+    def step_parameters(self, scn: Scenario, noise: NoiseModel) -> np.ndarray:
+        return np.array([scn.dt, scn.dynamics.vmax, scn.dynamics.eps,
+                         math.sqrt(2.0 * noise.diffusion * scn.dt)])
+
+    def broken_rows(self, scn: Scenario, rows: np.ndarray, fail: Sequence[int]) -> np.ndarray:
+        """Every row attracting to a broken source's position has weight 0 (no force)."""
+        out = np.array(rows, dtype=np.float64, copy=True)
+        xy = scn.source_xy
+        for i in fail:
+            at = (out[:, 0] == xy[i - 1, 0]) & (out[:, 1] == xy[i - 1, 1]) & (out[:, 2] != 0.0)
+            out[at, 2] = 0.0
+        return np.ascontiguousarray(out)
+
+    def default_weights(self) -> np.ndarray:
+        return np.array([10.0, 10.0, 0.001, 0.001])

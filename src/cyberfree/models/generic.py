@@ -36,11 +36,12 @@ from cyberfree.kernels import (
     N_CHUNKS,
     _bin,
 )
-
-# --- model binding (a generated copy replaces the next line) ---
-from cyberfree.models.point import point_jacobian as model_jacobian  # noqa: I001
-from cyberfree.models.point import point_step as model_step
 from cyberfree.noise_kernels import PAIRS_PER_STEP, _log, lane_key, normal_pair, seed_key
+
+# isort: split
+# --- model binding (a generated copy replaces the lines up to its end) ---
+from cyberfree.models.point import point_jacobian as model_jacobian
+from cyberfree.models.point import point_step as model_step
 
 model_has_jacobian = True
 # --- end of model binding ---

@@ -27,7 +27,8 @@ def controller_policy(name: str) -> Policy:
 
 def simulate_one(scn: Scenario, start: np.ndarray, *, mode: int | None = None,
                  controller: str | None = None, steps: int | None = None) -> dict:
-    """One trajectory as plain lists: positions and velocities (K+1 rows), modes, cost J.
+    """One trajectory as plain lists: positions and the cell's other coordinates (K+1 rows;
+    ``velocities`` for the paper's cell), the state names, modes and cost J.
 
     ``modes`` are the applied actuators, one per step; for the continuous MPC they index its
     candidate list (0 = σ0, 1..n = library sources, then the lattice).
@@ -35,8 +36,11 @@ def simulate_one(scn: Scenario, start: np.ndarray, *, mode: int | None = None,
     policy = FixedMode(mode) if mode is not None else controller_policy(controller or "mpc")
     res = rollout(scn, policy, np.asarray(start, dtype=float)[None, :], steps=steps, record=True)
     states = res.states[0]
-    return {"positions": states[:, :2].tolist(), "velocities": states[:, 2:].tolist(),
-            "modes": res.actuators[0].astype(int).tolist(), "cost": float(res.cost[0])}
+    names = scn.cell_model.state_names
+    rest = "velocities" if names == ("x", "y", "vx", "vy") else "rest"
+    return {"positions": states[:, :2].tolist(), rest: states[:, 2:].tolist(),
+            "state_names": list(names), "modes": res.actuators[0].astype(int).tolist(),
+            "cost": float(res.cost[0])}
 
 
 def evaluate_controller(scn: Scenario, controller: str, *, n: int | None = None,

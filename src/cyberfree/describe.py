@@ -55,8 +55,9 @@ def named_region_counts(scn: Scenario) -> dict[str, int | None]:
 
 def design_space_size(scn: Scenario) -> int:
     """Designs that can be built: a non-empty set of distinct comparators times a non-empty
-    set of the scenario's sources as actuators."""
-    return (2 ** len(equivalence_classes(scn)) - 1) * (2 ** scn.n_sources - 1)
+    set of the cell's actuators (the paper's cell: its sources)."""
+    return ((2 ** len(equivalence_classes(scn)) - 1)
+            * (2 ** len(scn.cell_model.actuator_labels(scn)) - 1))
 
 
 def _evaluation_bytes(scn: Scenario) -> int:

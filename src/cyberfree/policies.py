@@ -208,7 +208,9 @@ class ContinuousRegionPolicy(_SensedPolicy):
 
     def plan(self, scn: Scenario) -> Plan:
         if not scn.cell_model.continuous_actuation:
-            raise ValueError(f"continuous actuation (a source anywhere) is the point cell's; "
+            from .models.base import ModelError
+
+            raise ModelError(f"continuous actuation (a source anywhere) is the point cell's; "
                              f"the {scn.cell_model.kind} cell acts through its modes")
         codes = sorted(self.locations)
         acts = np.zeros((len(codes) + 1, 3))

@@ -117,7 +117,7 @@ def noise_notes(scn: Scenario, ideal: bool) -> list[str]:
     if ideal and noise.sensor > 0:
         notes.append("sensor noise not applied: the ideal controllers read the state (σ0 reads "
                      "nothing)")
-    if len(noise.fail) == scn.n_sources:
+    if len(noise.fail) == len(scn.cell_model.actuator_labels(scn)):
         notes.append("every actuator is broken: only diffusion moves the cell")
     return notes
 
@@ -189,7 +189,7 @@ def failure_scores(scn: Scenario, policy: Policy, *, name: str, n: int | None = 
     """The policy with each single actuator broken (on top of the scenario's noise)."""
     base = noise_of(scn)
     rows = []
-    for i in range(1, scn.n_sources + 1):
+    for i in range(1, len(scn.cell_model.actuator_labels(scn)) + 1):
         broken = with_noise(scn, fail=sorted({*base.fail, i}))
         rows.append({"fail": i, **score_policy(broken, policy, name=name, n=n, seed=seed)})
     worst = max(rows, key=lambda r: r["mean_cost"])

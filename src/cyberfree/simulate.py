@@ -15,6 +15,7 @@ import numpy as np
 
 from . import kernels as K
 from .memory import check_memory, rollout_bytes
+from .models.base import ModelError
 from .models.point import PointCell
 from .noise import noise_of, physical_actuators
 from .policies import Plan, Policy, mode_actuators
@@ -137,7 +138,7 @@ def _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr, hbox, hist,
 
     cell = scn.cell_model
     if plan.base == K.BASE_MPC_MIG:
-        raise ValueError(f"the SAC-style MPC (rule 'mig') is the point cell's; use the "
+        raise ModelError(f"the SAC-style MPC (rule 'mig') is the point cell's; use the "
                          f"exhaustive MPC with the {cell.kind} cell")
     noise = noise_of(scn)
     par, npar, stride = model_noise(scn)

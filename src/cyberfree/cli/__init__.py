@@ -36,17 +36,20 @@ def main(max_memory) -> None:
 
 
 def _parse_start(text: str, scn) -> np.ndarray:
+    names = scn.cell_model.state_names
+    form = f"X,Y[,{','.join(n.upper() for n in names[2:])}]"
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
-        raise InputError(f"--start must be X,Y[,VX,VY] numbers; got {text!r}") from None
-    if len(values) not in (2, 4) or not np.all(np.isfinite(values)):
-        raise InputError(f"--start must be 2 or 4 finite numbers X,Y[,VX,VY]; got {text!r}")
+        raise InputError(f"--start must be {form} numbers; got {text!r}") from None
+    if len(values) not in (2, len(names)) or not np.all(np.isfinite(values)):
+        raise InputError(f"--start must be 2 or {len(names)} finite numbers {form}; "
+                         f"got {text!r}")
     (x0, x1), (y0, y1) = scn.bounds
     if not (x0 <= values[0] <= x1 and y0 <= values[1] <= y1):
         raise InputError(f"--start position must lie inside the workspace [{x0:g}, {x1:g}] x "
                          f"[{y0:g}, {y1:g}]; got {text!r}")
-    return np.array(values + [0.0, 0.0] if len(values) == 2 else values)
+    return np.array(values + [0.0] * (len(names) - 2) if len(values) == 2 else values)
 
 
 @main.command()
@@ -65,8 +68,8 @@ def simulate(start, mode, controller, steps, as_json, scenario) -> None:
     scn = load_scenario(scenario)
     if (mode is None) == (controller is None):
         raise InputError("give exactly one of --mode N or --controller NAME")
-    if mode is not None and not 0 <= mode <= scn.n_sources:
-        raise InputError(f"--mode must be in 0..{scn.n_sources}; got {mode}")
+    if mode is not None and not 0 <= mode < scn.n_modes:
+        raise InputError(f"--mode must be in 0..{scn.n_modes - 1}; got {mode}")
     if steps is not None and steps <= 0:
         raise InputError(f"--steps must be a positive count; got {steps}")
     traj = simulate_one(scn, _parse_start(start, scn), mode=mode, controller=controller,
@@ -74,11 +77,14 @@ def simulate(start, mode, controller, steps, as_json, scenario) -> None:
     if as_json:
         dump(traj)
         return
-    click.echo(f"{'step':>5} {'x':>9} {'y':>9} {'vx':>8} {'vy':>8} mode")
+    names = traj["state_names"]
+    click.echo(f"{'step':>5} {'x':>9} {'y':>9} " + " ".join(f"{n:>8}" for n in names[2:])
+               + " mode")
     modes = traj["modes"] + [None]
-    for k, ((x, y), (vx, vy), m) in enumerate(zip(traj["positions"], traj["velocities"], modes,
-                                                   strict=True)):
-        click.echo(f"{k:5d} {x:9.4f} {y:9.4f} {vx:8.4f} {vy:8.4f} {'' if m is None else m}")
+    rest = traj.get("velocities", traj.get("rest"))
+    for k, ((x, y), r, m) in enumerate(zip(traj["positions"], rest, modes, strict=True)):
+        click.echo(f"{k:5d} {x:9.4f} {y:9.4f} " + " ".join(f"{v:8.4f}" for v in r)
+                   + f" {'' if m is None else m}")
     click.echo(f"cost J = {traj['cost']:.6g}")
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import click
 
 from ..memory import MemoryLimitError
+from ..models.base import ModelError
 from ..scenario import ScenarioError
 from ..sensors import SensorError
 
@@ -26,7 +27,7 @@ def user_errors(fn):
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except (ScenarioError, SensorError, InputError, MemoryLimitError) as err:
+        except (ScenarioError, SensorError, InputError, MemoryLimitError, ModelError) as err:
             click.echo(f"error: {err}", err=True)
             sys.exit(2)
 

@@ -73,7 +73,7 @@ def plot_policy_map(scn: Scenario, policy: Policy, ax=None, *, resolution: int =
     ys = np.linspace(y0, y1, ny)
     grid = np.stack(np.meshgrid(xs, ys, indexing="xy"), axis=-1)
     modes = policy.actuators(scn, grid)
-    n = scn.n_sources + 1
+    n = scn.n_modes
     ax.imshow(modes, origin="lower", extent=(x0, x1, y0, y1), cmap=mode_cmap(n),
               vmin=-0.5, vmax=n - 0.5, interpolation="nearest")
     decorate_workspace(ax, scn, title)

@@ -12,14 +12,14 @@ from functools import cache
 from importlib.metadata import entry_points
 from typing import TYPE_CHECKING
 
-from .base import CellModel, ModelParams
+from .base import CellModel, ModelError, ModelParams
 from .janus import JanusSwimmer
 from .point import PointCell
 
 if TYPE_CHECKING:
     from ..scenario import Scenario
 
-__all__ = ["CellModel", "ModelParams", "PointCell", "JanusSwimmer", "BUILTIN_MODELS",
+__all__ = ["CellModel", "ModelError", "ModelParams", "PointCell", "JanusSwimmer", "BUILTIN_MODELS",
            "ENTRY_POINT_GROUP", "model_class", "model_of", "model_names"]
 
 BUILTIN_MODELS: dict[str, type[CellModel]] = {"point": PointCell, "janus": JanusSwimmer}

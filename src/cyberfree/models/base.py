@@ -20,7 +20,11 @@ if TYPE_CHECKING:
     from ..noise import NoiseModel
     from ..scenario import Scenario
 
-__all__ = ["CellModel", "ModelParams"]
+__all__ = ["CellModel", "ModelError", "ModelParams"]
+
+
+class ModelError(ValueError):
+    """What a cell model cannot do (an algorithm that does not apply to it); one line."""
 
 
 class ModelParams(BaseModel):

@@ -127,24 +127,33 @@ class ProjectionResult:
 def candidate_modes(scn: Scenario, modes: Sequence[int] | None) -> tuple[int, ...]:
     """Sorted unique candidate modes with σ0 always included (docs/method.md §8.2)."""
     if modes is None:
-        modes = range(scn.n_sources + 1)
+        modes = range(scn.n_modes)
     out = sorted({0, *(int(m) for m in modes)})
-    bad = [m for m in out if not 0 <= m <= scn.n_sources]
+    bad = [m for m in out if not 0 <= m < scn.n_modes]
     if bad:
-        raise ValueError(f"modes must be in 0..{scn.n_sources}; got {bad}")
+        raise ValueError(f"modes must be in 0..{scn.n_modes - 1}; got {bad}")
     return tuple(out)
 
 
 def stratified_starts(scn: Scenario, sensors: Sequence[Comparator], n_per_region: int,
                       seed: int) -> np.ndarray:
-    """``n_per_region`` starts at rest inside each region of ``sensors`` (docs/method.md §8.2).
+    """``n_per_region`` starts inside each region of ``sensors`` (docs/method.md §8.2), the
+    other coordinates from the cell model (at rest for the paper's cell).
 
     Exact uniform sampling in each convex cell of the clipped arrangement (the outcome of
-    per-region rejection sampling, without rejections). Returns states (R·N, 4).
+    per-region rejection sampling, without rejections). Returns states (R·N, d).
     """
     xy, _ = sample_in_regions(region_map(scn, sensors), n_per_region, seed)
-    starts = np.zeros((xy.shape[0], 4))
+    return with_rest(scn, xy, seed)
+
+
+def with_rest(scn: Scenario, xy: np.ndarray, seed: int) -> np.ndarray:
+    """States at positions ``xy`` (n, 2) with the model's other coordinates, drawn from a
+    stream of ``seed`` apart from the positions' (none drawn for the paper's cell)."""
+    cell = scn.cell_model
+    starts = np.zeros((xy.shape[0], cell.dim))
     starts[:, :2] = xy
+    starts[:, 2:] = cell.sample_rest(np.random.default_rng([int(seed), 1]), len(xy))
     return starts
 
 
@@ -189,7 +198,7 @@ def projection_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparato
     ``outside`` elsewhere (the inner loop of Alg. 2). Returns ``cost`` (R, S) with NaN where
     a region has no starts, and ``counts`` (R,).
     """
-    starts = np.asarray(starts, dtype=np.float64).reshape(-1, 4)
+    starts = np.asarray(starts, dtype=np.float64).reshape(-1, scn.cell_model.dim)
     codes = np.asarray(codes, dtype=np.int64)
     modes_arr = np.asarray(modes, dtype=np.int64)
     n, n_modes = len(starts), len(modes_arr)
@@ -224,7 +233,7 @@ def project(scn: Scenario, reference: Policy, sensors: str | Sequence[str | Comp
     or Comparators;
     ``modes`` defaults to every mode 0..n (σ0 is always added). Starts: ``n_per_region``
     (default ``scn.montecarlo.n_projection``) per region, stratified and seeded with
-    ``seed`` (default ``scn.seeds.projection``); or explicit ``starts`` (n, 2 or 4), each
+    ``seed`` (default ``scn.seeds.projection``); or explicit ``starts`` (n, 2 or d), each
     assigned to the region it lies in. ``iterate`` repeats the pass with the projected
     policy outside until the table repeats (at most ``max_rounds`` rounds, same starts).
     """
@@ -246,12 +255,13 @@ def project(scn: Scenario, reference: Policy, sensors: str | Sequence[str | Comp
         s = stratified_starts(scn, sens, n_per_region, seed)
     else:
         s = np.asarray(starts, dtype=np.float64)
-        if s.ndim != 2 or s.shape[1] not in (2, 4):
-            raise ValueError(f"starts must have shape (n, 2) or (n, 4); got {s.shape}")
+        d = scn.cell_model.dim
+        if s.ndim != 2 or s.shape[1] not in (2, d):
+            raise ValueError(f"starts must have shape (n, 2) or (n, {d}); got {s.shape}")
         if len(s) == 0:
             raise ValueError("starts is empty: give at least one start")
         if s.shape[1] == 2:
-            s = np.column_stack([s, np.zeros((len(s), 2))])
+            s = with_rest(scn, s, seed)
         # a start outside D (or on a boundary) may read a code that is not a region of D
         extra = np.setdiff1d(region_codes(s[:, :2], scn, sens), codes)
         codes = np.union1d(codes, extra).astype(np.int64)

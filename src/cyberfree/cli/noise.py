@@ -21,7 +21,8 @@ def noise_options(fn):
                      help="Receptor log-noise s (>= 0): each source's concentration reads "
                           "c·exp(s·ξ)."),
         click.option("--fail", default=None, metavar="I[,J...]",
-                     help="Broken actuators (source ids): they exert no force."),
+                     help="Broken actuators (1-based ids of the cell's actuators; the "
+                          "paper's cell: source ids): they exert no force."),
         click.option("--noise-seed", "noise_seed", type=int, default=None,
                      help="Seed of the noise (default: the scenario's seeds.noise, else 0)."),
     ]):

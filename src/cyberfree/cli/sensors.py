@@ -84,9 +84,10 @@ def project_command(sensors, reference, out, iterate, scenario, as_json) -> None
     click.echo(f"sensors {', '.join(summary['sensors'])}: {summary['regions']} regions")
     n = len(summary["sensors"])
     click.echo(f"  region  bits ({','.join(summary['sensors'])})  mode")
+    names = scn.cell_model.mode_names(scn)
     for code, mode in summary["table"].items():
         bits = "".join(str((int(code) >> k) & 1) for k in range(n))
-        click.echo(f"  {int(code):>6d}  {bits}  σ{mode}")
+        click.echo(f"  {int(code):>6d}  {bits}  {names[int(mode)]}")
     for out_name, expr in summary["logic"].items():
         click.echo(f"  {out_name} = {expr}")
     click.echo(f"h = {summary['entropy_nats']:.4f} nats, KL = {summary['kl_nats']:.4f} nats, "

@@ -140,9 +140,10 @@ def plot_regions(scn: Scenario, rmap: RegionMap, ax=None, *,
     ax.add_collection(PolyCollection([np.asarray(p) for p in rmap.polygons], facecolors=colors,
                                      edgecolors="k", linewidths=0.6))
     if labels:
+        names = scn.cell_model.mode_names(scn)
         fs = 7 if rmap.n_regions <= 12 else 5
         for k, (code, (cx, cy)) in enumerate(zip(rmap.codes, rmap.centroids, strict=True)):
-            text = f"σ{table.get(int(code), 0)}" if table is not None else str(k + 1)
+            text = names[table.get(int(code), 0)] if table is not None else str(k + 1)
             ax.text(cx, cy, text, ha="center", va="center", fontsize=fs, zorder=4)
     decorate_workspace(ax, scn, title, sources=True)
     return fig

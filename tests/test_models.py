@@ -1,0 +1,313 @@
+"""The cell-model protocol (docs/models.md §1-§2): the generated kernels of the point cell give
+the hand-tuned kernels' numbers bit for bit; how a scenario names a model; its errors; the
+cache of generated kernels."""
+
+import json
+import os
+import subprocess
+import sys
+from importlib.metadata import EntryPoint
+
+import numpy as np
+import pytest
+
+import cyberfree as cf
+import cyberfree.simulate as simulate
+from cyberfree import kernels as K
+from cyberfree import models
+from cyberfree.bench import benchmark_policy, benchmark_region_policy
+from cyberfree.models import generic
+from cyberfree.models.compile import kernels_for
+from cyberfree.noise import with_noise
+from cyberfree.policies import FixedMode, mode_actuators
+from cyberfree.simulate import kernel_args, model_noise
+from cyberfree.synthesis.projection import stratified_starts
+
+PAPER_FINGERPRINT = "8133802142b63531"  # as tests/test_scenario_base.py pins it
+FIELDS = ("cost", "final", "steps_taken", "histogram", "states", "actuators")
+
+
+class _NotTheHandTunedCell:
+    """Stands in for PointCell in simulate's dispatch: the point cell then takes the path
+    of any other model, through its generated kernels."""
+
+
+@pytest.fixture
+def via_template(monkeypatch):
+    """``run(scn, policy, starts, **kw)`` -> (hand-tuned result, generated-kernel result)."""
+    calls = []
+
+    def counted(*args):
+        calls.append(1)
+        return generated_rollout(*args)
+
+    generated_rollout = generic.rollout
+    monkeypatch.setattr(generic, "rollout", counted)
+
+    def run(scn, policy, starts, **kw):
+        hand = simulate.rollout(scn, policy, starts, **kw)
+        assert not calls
+        with monkeypatch.context() as m:
+            m.setattr(simulate, "PointCell", _NotTheHandTunedCell)
+            gen = simulate.rollout(scn, policy, starts, **kw)
+        assert calls, "the generated kernels were not called"
+        calls.clear()
+        return hand, gen
+
+    return run
+
+
+def _same(hand, gen):
+    for name in FIELDS:
+        a, b = getattr(hand, name), getattr(gen, name)
+        assert (a is None) == (b is None), name
+        if a is not None:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+@pytest.fixture(scope="module")
+def starts(scn):
+    return cf.initial_conditions(scn, 700, 3)  # 11 blocks, the last one partial
+
+
+@pytest.mark.parametrize("case", ["raster", "region", "fixed", "mpc", "hold"])
+def test_generated_kernels_give_the_hand_tuned_numbers(scn, starts, via_template, case):
+    kw = {}
+    if case == "raster":
+        policy, kw = benchmark_policy(scn), {"record": True, "histogram": (40, 60)}
+    elif case == "region":
+        policy, kw = benchmark_region_policy(scn), {"histogram": (40, 60)}
+    elif case == "fixed":
+        policy, kw = FixedMode(3), {"record": True, "steps": 40}
+    elif case == "mpc":
+        policy, starts, kw = cf.MPC(), starts[:90], {"record": True}
+    else:
+        hold = np.arange(len(starts)) % (scn.n_modes + 1) - 1  # -1: no hold
+        policy, kw = benchmark_region_policy(scn), {"hold": hold, "n_hold": 30}
+    hand, gen = via_template(scn, policy, starts, **kw)
+    _same(hand, gen)
+    assert np.ptp(hand.cost) > 0  # the trajectories differ: a real comparison
+
+
+def test_goal_mode_with_inside_overrides_gives_the_hand_tuned_numbers(scn, via_template):
+    """Alg. 2's batched inner loop (goal mode, a mode held inside the start's region) and
+    sensing first's source-location targets."""
+    sensors = cf.parse_sensors("medium", scn)
+    starts = stratified_starts(scn, sensors, 12, 2)
+    codes = cf.region_codes(starts[:, :2], scn, sensors)
+    modes = np.arange(scn.n_modes)
+    outside = benchmark_policy(scn)
+    batch = np.tile(starts, (len(modes), 1))
+    inside = (sensors, np.tile(codes, len(modes)), np.repeat(modes, len(starts)))
+    kw = {"steps": 400, "goal_delta": 0.1, "penalty": 100.0, "inside": inside}
+    hand, gen = via_template(scn, outside, batch, **kw)
+    _same(hand, gen)
+    assert 0 < np.count_nonzero(hand.steps_taken < 400) < len(batch)
+    rng = np.random.default_rng(5)
+    places = rng.uniform(0.5, 3.5, (len(starts), 2))
+    kw["inside"] = (sensors, codes, places)
+    _same(*via_template(scn, outside, starts, **kw))
+
+
+@pytest.mark.parametrize("noise", [{"diffusion": 0.01}, {"diffusion": 0.01, "sensor": 0.2},
+                                   {"sensor": 0.3, "fail": [2, 5]}])
+def test_generated_kernels_give_the_noisy_kernels_numbers(scn, starts, via_template, noise):
+    world = with_noise(scn, seed=9, **noise)
+    hand, gen = via_template(world, benchmark_region_policy(scn), starts, record=True)
+    _same(hand, gen)
+    sensors = cf.parse_sensors("low", scn)
+    batch = starts[:100]
+    inside = (sensors, cf.region_codes(batch[:, :2], scn, sensors), np.full(100, 3))
+    _same(*via_template(world, benchmark_policy(scn), batch, steps=300, goal_delta=0.1,
+                        inside=inside, noise_index=np.arange(100) // 2))
+
+
+def test_jacobian_gradient_is_the_hand_tuned_one_where_no_speed_clips(scn):
+    """The template's mode insertion gradient (the adjoint through the point cell's
+    Jacobian, one inserted step) equals the hand-tuned one (the derivative in the inserted
+    duration) wherever no inserted step reaches the speed limit."""
+    rng = np.random.default_rng(4)
+    states = cf.initial_conditions(scn, 400, 1)
+    states[:, 2:] = rng.uniform(-0.1, 0.1, (400, 2))
+    far = np.hypot(*(states[:, None, :2] - scn.source_xy[None]).transpose(2, 0, 1)).min(1)
+    states = states[far > 0.35]  # dt / r² < 0.17: |v + dt·a| stays below vmax = 0.4
+    assert len(states) > 200
+    par, _, _ = model_noise(scn)
+    for nominal in (FixedMode(0), benchmark_policy(scn)):
+        for terminal in (False, True):
+            hand = cf.mode_insertion_gradient(scn, states, nominal, terminal=terminal)
+            plan = nominal.plan(scn)
+            args = kernel_args(scn, plan, terminal_adjoint=terminal)
+            modes = np.arange(scn.n_modes) + len(plan.acts)
+            gen = generic.mig_batch(
+                states, args["ipar"], args["fpar"], par, plan.raster, plan.rbox, plan.sens,
+                plan.table, args["src"], np.concatenate([plan.acts, mode_actuators(scn)]),
+                modes, args["goal"], args["Q"], args["P1"], -1)
+            np.testing.assert_allclose(gen, hand, rtol=1e-9, atol=1e-12)
+            assert np.abs(hand).max() > 0.01
+
+
+# --- how a scenario names its model ----------------------------------------------------------
+
+def _scenario(tmp_path, text, name="cell.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return cf.load_scenario(path)
+
+
+def test_point_kind_named_keeps_the_paper_fingerprint(tmp_path):
+    scn = _scenario(tmp_path, 'base = "paper"\nname = "paper"\n[model]\nkind = "point"\n')
+    assert type(scn.cell_model) is models.PointCell
+    assert scn.fingerprint == PAPER_FINGERPRINT
+    assert cf.load_scenario("janus").fingerprint != PAPER_FINGERPRINT
+
+
+def test_janus_scenario_is_the_janus_cell():
+    scn = cf.load_scenario("janus")
+    cell = scn.cell_model
+    assert isinstance(cell, models.JanusSwimmer) and cell.dim == 3 and scn.n_modes == 4
+    assert cell.mode_names(scn) == ("σ0", "run", "left", "right")
+    assert cell.actuator_labels(scn) == ("propulsion", "torque")
+    assert scn.n_sources == 6  # the sources the comparators read are not its modes
+
+
+JANUS_HEAD = 'base = "janus"\nname = "j"\n'
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ('base = "paper"\n[model]\nkind = "amoeba"\n',
+     "model.kind 'amoeba' is unknown; use one of point, janus"),
+    ('base = "paper"\n[model]\nkind = "no_such_module_xyz:Cell"\n',
+     "model.kind 'no_such_module_xyz:Cell' cannot be loaded"),
+    ('base = "paper"\n[model]\nkind = "collections:OrderedDict"\n',
+     "model.kind 'collections:OrderedDict' is not a CellModel subclass"),
+    ('base = "paper"\n[model]\nkind = "point"\nv0 = 1.0\n',
+     "model.v0: unknown parameter of the point cell"),
+    (JANUS_HEAD + "[model]\nv0 = -1.0\n", "model.v0: Input should be greater than 0"),
+    (JANUS_HEAD + '[model]\nomega0 = "fast"\n', "model.omega0: Input should be a valid number"),
+    (JANUS_HEAD + "[model]\nspin = 2.0\n", "model.spin: unknown parameter of the janus cell"),
+    (JANUS_HEAD + "[goal]\nstate = [1.0, 1.0, 0.0, 0.0]\n",
+     "goal.state: must give the 3 coordinates of the janus cell's state (x, y, theta); got 4"),
+    (JANUS_HEAD + "[cost]\nQ = [10.0, 10.0, 0.0, 0.0]\n",
+     "cost.Q: must be a length-3 diagonal or a 3x3 matrix (the janus cell's state x, y, "
+     "theta); got shape (4,)"),
+    ('base = "paper"\n[cost]\nP1 = [10.0, 10.0, 0.0]\n',
+     "cost.P1: must be a length-4 diagonal or a 4x4 matrix (the point cell's state"),
+    ('base = "paper"\n[noise]\nrotation = 0.1\n',
+     "noise.rotation: the point cell has no heading to turn"),
+])
+def test_bad_model_tables_are_one_line_errors(tmp_path, text, fragment):
+    with pytest.raises(cf.ScenarioError) as err:
+        _scenario(tmp_path, text)
+    message = str(err.value)
+    assert "\n" not in message
+    assert message.startswith("scenario cell.toml: ")
+    assert fragment in message
+
+
+SPINNER = '''
+from cyberfree.models.janus import JanusSwimmer
+
+
+class Spinner(JanusSwimmer):
+    """A Janus swimmer that only turns in place or runs."""
+
+    kind = "spinner"
+
+    def mode_rows(self, scn):
+        import numpy as np
+        return np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+
+    def mode_names(self, scn):
+        return ("σ0", "run", "spin")
+'''
+
+
+@pytest.fixture
+def spinner_module(tmp_path, monkeypatch):
+    (tmp_path / "spinner_cells.py").write_text(SPINNER)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    models.model_class.cache_clear()
+    yield "spinner_cells"
+    models.model_class.cache_clear()
+    sys.modules.pop("spinner_cells", None)
+
+
+def test_module_colon_class_loads_a_class(tmp_path, spinner_module):
+    scn = _scenario(tmp_path, JANUS_HEAD + f'[model]\nkind = "{spinner_module}:Spinner"\n'
+                    "v0 = 0.2\n")
+    cell = scn.cell_model
+    assert type(cell).__name__ == "Spinner" and cell.params.v0 == 0.2
+    assert scn.n_modes == 3 and cell.mode_names(scn)[2] == "spin"
+
+
+def test_a_registered_entry_point_is_found(tmp_path, spinner_module, monkeypatch):
+    group = models.ENTRY_POINT_GROUP
+    found = [EntryPoint("spinner", f"{spinner_module}:Spinner", group),
+             EntryPoint("broken", "collections:OrderedDict", group),
+             EntryPoint("other", "os:path", "some.other.group")]
+
+    def fake_entry_points(*, group):
+        return [ep for ep in found if ep.group == group]
+
+    monkeypatch.setattr(models, "entry_points", fake_entry_points)
+    assert models.model_names() == ("point", "janus", "broken", "spinner")
+    scn = _scenario(tmp_path, JANUS_HEAD + '[model]\nkind = "spinner"\n')
+    assert type(scn.cell_model).__name__ == "Spinner" and scn.n_modes == 3
+    with pytest.raises(cf.ScenarioError, match="model.kind 'broken' is not a CellModel"):
+        _scenario(tmp_path, JANUS_HEAD + '[model]\nkind = "broken"\n')
+    with pytest.raises(cf.ScenarioError, match="use one of point, janus, broken, spinner "):
+        _scenario(tmp_path, JANUS_HEAD + '[model]\nkind = "other"\n')
+
+
+# --- the cache of generated kernels ----------------------------------------------------------
+
+PROBE = """
+import json, numpy as np
+from cyberfree.models import JanusSwimmer
+from cyberfree.models.compile import kernels_for
+gk = kernels_for(JanusSwimmer)
+s0 = np.array([1.0, 1.0, 0.3]); rows = JanusSwimmer().mode_rows(None)
+best = gk._mpc_hold(s0, 25, np.array([0.02, 0.4, 1.5707963267948966, 0.0, 0.0]), rows,
+                    np.arange(4, dtype=np.int32), np.array([1.2, 1.5, 0.0]),
+                    np.diag([10.0, 10.0, 0.0]), np.diag([10.0, 10.0, 0.0]), np.zeros(3),
+                    np.empty(3), np.empty(3))
+st = gk._mpc_hold.stats
+print(json.dumps({"file": gk.__file__, "best": int(best), "hits": sum(st.cache_hits.values()),
+                  "misses": sum(st.cache_misses.values())}))
+"""
+
+
+def test_a_built_in_model_s_kernels_are_written_once_and_reused(tmp_path):
+    """The generated file is written into CYBERFREE_CACHE once; a second process finds it
+    unchanged and loads the compiled function numba cached beside it (no compilation)."""
+    env = {**os.environ, "CYBERFREE_CACHE": str(tmp_path)}
+
+    def probe():
+        out = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True,
+                             text=True, check=True)
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    first = probe()
+    path = tmp_path / "kernels" / os.path.basename(first["file"])
+    assert path.parent.samefile(os.path.dirname(first["file"]))
+    assert path.name.startswith("cell_janus_") and path.read_text().count(
+        "cyberfree.models.janus:JanusSwimmer") == 1
+    assert first["misses"] == 1 and first["hits"] == 0
+    written = path.stat().st_mtime_ns
+    compiled = {p.name: p.stat().st_mtime_ns for p in (path.parent / "__pycache__").iterdir()}
+    assert any(".nbc" in name for name in compiled)
+    second = probe()
+    assert second["file"] == first["file"] and second["best"] == first["best"] == 2
+    assert second["hits"] == 1 and second["misses"] == 0
+    assert path.stat().st_mtime_ns == written
+    assert {p.name: p.stat().st_mtime_ns
+            for p in (path.parent / "__pycache__").iterdir()} == compiled
+    assert list(path.parent.glob("cell_*.py")) == [path]
+
+
+def test_the_point_cell_uses_the_template_itself():
+    assert kernels_for(models.PointCell) is generic
+    assert kernels_for(models.JanusSwimmer) is kernels_for(models.JanusSwimmer)
+    assert kernels_for(models.JanusSwimmer) is not generic
+    assert K.rollout is not generic.rollout

@@ -1,13 +1,15 @@
-"""Ideal controllers (docs/method.md §2) and the mode insertion gradient (paper Eq. 8-9)."""
+"""Ideal controllers (docs/method.md §2) and the mode insertion gradient (paper Eq. 8-9) of
+any cell model (docs/models.md §4)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
 
 from . import kernels as K
+from .models.point import PointCell
 from .policies import FixedMode, Plan, Policy, mode_actuators
 from .scenario import Scenario
 
@@ -27,6 +29,9 @@ class MPC(Policy):
     rule: Literal["exhaustive", "mig"] = "exhaustive"
 
     def plan(self, scn: Scenario) -> Plan:
+        if self.rule == "mig" and not isinstance(scn.cell_model, PointCell):
+            raise ValueError(f"MPC rule 'mig' (SAC-style) is the point cell's; use the "
+                             f"exhaustive MPC() with the {scn.cell_model.kind} cell")
         acts = mode_actuators(scn)
         base = K.BASE_MPC if self.rule == "exhaustive" else K.BASE_MPC_MIG
         return Plan(base=base, acts=acts, cands=np.arange(len(acts), dtype=np.int32), nominal=0)
@@ -54,8 +59,15 @@ class ContinuousMPC(Policy):
     spacing: float | None = None
 
     def plan(self, scn: Scenario) -> Plan:
+        if not scn.cell_model.continuous_actuation:
+            raise ValueError(f"ContinuousMPC: continuous actuation (a source anywhere) is the "
+                             f"point cell's; the {scn.cell_model.kind} cell acts through its "
+                             "modes (use MPC())")
         acts = lattice_actuators(scn, self.spacing)
         return Plan(base=K.BASE_MPC, acts=acts, cands=np.arange(len(acts), dtype=np.int32))
+
+
+MigMethod = Literal["auto", "adjoint", "jacobian", "cost"]
 
 
 def mode_insertion_gradient(
@@ -65,26 +77,92 @@ def mode_insertion_gradient(
     *,
     modes: np.ndarray | None = None,
     terminal: bool = False,
+    method: MigMethod = "auto",
 ) -> np.ndarray:
     """``d_i(s)`` for every state and mode: the cost change rate of inserting mode i at s.
 
-    The nominal (default σ0) is simulated over the horizon T from each state; the exact
-    discrete adjoint of the integrator gives ``ρ(0)``, and ``d_i = ρ(0)ᵀ(f_i − f_σ)``
-    (paper Eq. 8-9; docs/method.md §3). ``d_i < 0`` means inserting mode i lowers the cost.
-    ``terminal=True`` uses
-    ``ρ(T) = ∂m/∂x`` instead of the paper's ``ρ(T) = 0``. Returns shape (n, len(modes)).
+    The nominal (default σ0) is predicted without noise over the horizon T from each state
+    (paper Eq. 8-9; docs/method.md §3, docs/models.md §4). ``d_i < 0`` means inserting mode
+    i lowers the cost. ``terminal=True`` uses ``ρ(T) = ∂m/∂x`` instead of the paper's
+    ``ρ(T) = 0``. ``method``:
+
+    - ``"adjoint"``: the exact discrete adjoint of the point cell's integrator,
+      ``d_i = ρ(0)ᵀ(f_i − f_σ)`` (the paper's cell only);
+    - ``"jacobian"``: the adjoint through the model's ``jacobian``,
+      ``d_i = λᵀ(f(s, i) − f(s, σ))/dt`` with ``λ = ∂J/∂s₁``;
+    - ``"cost"``: finite differences of the simulated cost,
+      ``d_i = (J(i for the first step, then σ) − J(σ))/dt`` (any model; O(dt) from the
+      derivative);
+    - ``"auto"``: ``"adjoint"`` for the point cell, else ``"jacobian"`` when the model has
+      one, else ``"cost"``.
+
+    Returns shape (n, len(modes)).
     """
     from .simulate import kernel_args
 
-    states = np.ascontiguousarray(np.asarray(states, dtype=np.float64).reshape(-1, 4))
+    cell = scn.cell_model
+    states = np.ascontiguousarray(np.asarray(states, dtype=np.float64).reshape(-1, cell.dim))
     plan = (nominal if nominal is not None else FixedMode(0)).plan(scn)
     if plan.base > K.BASE_REGION:
         raise ValueError("the nominal of a mode insertion gradient must be a lookup policy")
-    mode_ids = np.arange(scn.n_sources + 1) if modes is None else np.asarray(modes)
-    # the inserted modes are the discrete mode actuators, appended after the plan's own
-    acts = np.concatenate([plan.acts, mode_actuators(scn)])
+    mode_ids = np.arange(scn.n_modes) if modes is None else np.asarray(modes)
+    if mode_ids.size and (mode_ids.min() < 0 or mode_ids.max() >= scn.n_modes):
+        raise ValueError(f"modes must be in 0..{scn.n_modes - 1}")
+    method = _mig_method(cell, method)
+    # the inserted modes are the discrete mode rows, appended after the plan's own
+    acts = np.ascontiguousarray(np.concatenate([plan.acts, mode_actuators(scn)]))
+    inserted = (mode_ids + len(plan.acts)).astype(np.int32)
+    if method == "cost":
+        return _mig_from_cost(scn, replace(plan, acts=acts), states, inserted, terminal)
     args = kernel_args(scn, plan, terminal_adjoint=terminal)
-    return K.mig_batch(states, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens,
-                       plan.table, args["src"], plan.osens, acts,
-                       (mode_ids + len(plan.acts)).astype(np.int32), args["goal"], args["Q"],
-                       args["P1"], -1)
+    if method == "adjoint":
+        return K.mig_batch(states, args["ipar"], args["fpar"], plan.raster, plan.rbox,
+                           plan.sens, plan.table, args["src"], plan.osens, acts, inserted,
+                           args["goal"], args["Q"], args["P1"], -1)
+    from .models.compile import kernels_for
+    from .simulate import model_noise
+
+    par = model_noise(scn)[0]  # predictions are noiseless: the step reads zero draws
+    return kernels_for(type(cell)).mig_batch(
+        states, args["ipar"], args["fpar"], par, plan.raster, plan.rbox, plan.sens,
+        plan.table, args["src"], acts, inserted, args["goal"], args["Q"], args["P1"], -1)
+
+
+def _mig_method(cell, method: str) -> str:
+    """The method ``method`` resolves to for ``cell``; ValueError naming the rule."""
+    if method not in ("auto", "adjoint", "jacobian", "cost"):
+        raise ValueError(f"method must be 'auto', 'adjoint', 'jacobian' or 'cost'; "
+                         f"got {method!r}")
+    point = isinstance(cell, PointCell)
+    if method == "auto":
+        return "adjoint" if point else ("jacobian" if cell.jacobian is not None else "cost")
+    if method == "adjoint" and not point:
+        raise ValueError(f"method 'adjoint' is the point cell's exact adjoint; the "
+                         f"{cell.kind} cell takes 'jacobian' or 'cost'")
+    if method == "jacobian" and cell.jacobian is None:
+        raise ValueError(f"method 'jacobian' needs a model jacobian; the {cell.kind} cell "
+                         "has none (use 'cost')")
+    return method
+
+
+def _mig_from_cost(scn: Scenario, plan: Plan, states: np.ndarray, inserted: np.ndarray,
+                   terminal: bool) -> np.ndarray:
+    """``(J(mode held for the first step, then the nominal) − J(nominal))/dt`` over the
+    horizon, every (state, mode) and the nominal itself in one noiseless batched rollout;
+    the terminal cost counts only with ``terminal`` (ρ(T) = 0 otherwise)."""
+    from .noise import noise_of, with_noise
+    from .simulate import rollout
+
+    quiet = scn if noise_of(scn).quiet else with_noise(scn, diffusion=0.0, sensor=0.0,
+                                                      rotation=0.0, fail=[])
+    n, m = len(states), len(inserted)
+    H = scn.horizon_steps
+    hold = np.concatenate([[-1], inserted]).astype(np.int32)  # -1: the nominal throughout
+    res = rollout(quiet, plan, np.repeat(states, m + 1, axis=0), steps=H,
+                  hold=np.tile(hold, n), n_hold=1)
+    cost = res.cost
+    if not terminal:
+        e = res.final - scn.goal_state
+        cost = cost - np.einsum("ni,ij,nj->n", e, scn.P1, e)
+    cost = cost.reshape(n, m + 1)
+    return (cost[:, 1:] - cost[:, :1]) / scn.dt

@@ -65,7 +65,8 @@ class _Bar:
 @click.option("--sensors", default=None, metavar="LIST",
               help="Sensor library to draw subsets from (default: every distinct comparator).")
 @click.option("--actuators", default=None, metavar="LIST",
-              help="Actuator library to draw subsets from, like 1,2,4 (default: all).")
+              help="Actuator library to draw subsets from: the cell's actuators by id or "
+                   "name, like 1,2,4 or propulsion,torque (default: all).")
 @click.option("--max-sensors", type=int, default=None, help="At most N sensors per design.")
 @click.option("--max-actuators", type=int, default=None, help="At most M actuators per design.")
 @click.option("--objectives", default="entropy,kl,cost", show_default=True,

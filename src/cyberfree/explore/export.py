@@ -61,7 +61,7 @@ def export_stored(store_dir: str | Path, design: str, out: str | Path) -> dict:
         raise StoreError(f"--design {design}: export builds designs of at most {MAX_SENSORS} "
                          "sensors (the logic minimiser's limit); its scores are in the store")
     built = project_design(scn, list(space.sensors_of(s_mask)), reference,
-                           modes=space.actuators_of(a_mask), out=out, name=space.label(design_id),
+                           modes=space.modes_of(a_mask), out=out, name=space.label(design_id),
                            reference_label=str(Path(store_dir) / "reference.npz"))
     table = {str(int(c)): int(built.table[int(c)]) for c in built.projection.codes}
     ev = built.evaluation

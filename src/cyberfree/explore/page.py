@@ -1,9 +1,10 @@
 """``explorer.html``: a standalone Bokeh page of a sweep (no network needed).
 
 Every design is a point; the axes are chosen among the objectives; the front is drawn on
-top; the paper's designs and the baselines (σ0, discrete MPC) are marked. Clicking a front
-point shows its sensors, actuators, regions picture, metrics, logic and where its hardware
-is; any other point shows its metrics and the command that exports it.
+top; the paper's designs (for the paper's cell) and the baselines (σ0, discrete MPC) are
+marked. Clicking a front point shows its sensors, actuators and modes (the cell model's
+names), regions picture, metrics, logic and where its hardware is; any other point shows
+its metrics and the command that exports it.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ def _colour(mode: int) -> str:
 def regions_svg(scn: Scenario, sensors, table: Mapping[int, int], width: int = 200) -> str:
     """The regions of D under ``sensors``, each filled with its mode's colour, as SVG."""
     rmap = region_map(scn, sensors)
+    names = scn.cell_model.mode_names(scn)
     (x0, x1), (y0, y1) = scn.bounds
     scale = width / (x1 - x0)
     height = int(round((y1 - y0) * scale))
@@ -42,7 +44,8 @@ def regions_svg(scn: Scenario, sensors, table: Mapping[int, int], width: int = 2
         pts = " ".join(f"{(x - x0) * scale:.1f},{(y1 - y) * scale:.1f}" for x, y in poly)
         mode = int(table.get(int(code), 0))
         parts.append(f'<polygon points="{pts}" fill="{_colour(mode)}" stroke="#333" '
-                     f'stroke-width="0.6"><title>code {int(code)}: σ{mode}</title></polygon>')
+                     f'stroke-width="0.6"><title>code {int(code)}: '
+                     f'{html.escape(names[mode])}</title></polygon>')
     for k, (sx, sy) in enumerate(scn.source_xy, start=1):
         cx, cy = (sx - x0) * scale, (y1 - sy) * scale
         parts.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="6" fill="white" stroke="black"/>'
@@ -106,6 +109,9 @@ def write_page(path: Path, scn: Scenario, space: DesignSpace, cols: Mapping[str,
             "se": np.asarray(cols["mean_cost_se"], dtype=float)[mask]})
 
     rest_src, front_src = source(~on), source(on)
+    # an actuator subset as the page names it: the cell's actuators and the modes they make
+    subsets = {",".join(map(str, space.actuators_of(m))): _subset_text(scn, space, m)
+               for m in space.actuator_masks()}
     # details of front designs: regions picture (one per sensor set and table), logic,
     # where the hardware is, the fresh-seed scores, the designs sharing the score vector
     group_of = {lab: g for g in groups for lab in g["designs"]}
@@ -184,7 +190,7 @@ def write_page(path: Path, scn: Scenario, space: DesignSpace, cols: Mapping[str,
     ysel.js_on_change("value", axis_js)
     export_cmd = f"cyberfree export {html.escape(str(store_dir))} --design"
     show_js = CustomJS(args=dict(front=front_src, rest=rest_src, info=info, details=details,
-                                 pictures=pictures, cmd=export_cmd), code="""
+                                 pictures=pictures, cmd=export_cmd, subsets=subsets), code="""
         const f = (v, n) => (v === null || v === undefined || Number.isNaN(v)) ? '–'
                                                                   : Number(v).toFixed(n);
         function metrics(s, i) {
@@ -202,7 +208,7 @@ def write_page(path: Path, scn: Scenario, space: DesignSpace, cols: Mapping[str,
             const i = sel[0], lab = s.data.label[i];
             const [sens, acts] = lab.split(':');
             let out = `<h3 class="design-label">${lab}</h3>
-                <p><b>sensors</b> ${sens}<br><b>actuators</b> σ0, ${acts}</p>` + metrics(s, i);
+                <p><b>sensors</b> ${sens}<br>${subsets[acts]}</p>` + metrics(s, i);
             if (onFront) {
                 const d = details[lab];
                 out += `<p class="front-tag"><b>on the front</b>` +
@@ -226,6 +232,14 @@ def write_page(path: Path, scn: Scenario, space: DesignSpace, cols: Mapping[str,
     text = file_html(layout, INLINE, title=f"cyberfree explorer: {scn.name}")
     write_text(path, text)
     return path
+
+
+def _subset_text(scn: Scenario, space: DesignSpace, a_mask: int) -> str:
+    """``actuators 1 propulsion, 2 torque; modes σ0, run, left, right`` (HTML)."""
+    names = scn.cell_model.mode_names(scn)
+    acts = ", ".join(f"{a} {space.actuator_names[a - 1]}" for a in space.actuators_of(a_mask))
+    modes = ", ".join(names[m] for m in space.modes_of(a_mask))
+    return f"<b>actuators</b> {html.escape(acts)}<br><b>modes</b> {html.escape(modes)}"
 
 
 def _fmt_baseline(rec: Mapping) -> str:

@@ -1,12 +1,14 @@
 """Score a batch of designs: one projection per sensor set, every actuator subset from it.
 
-Paper Alg. 2 (one pass) per sensor set against the reference policy, with every library
-actuator as a candidate; in a one-pass projection a region's mean cost under a mode does
-not depend on the other candidates, so each actuator subset's table is the argmin over
-its own columns (ties to the lowest mode, as :func:`~cyberfree.synthesis.projection.project`
-breaks them). The distinct tables of a sensor set then run in one compiled call
-(:func:`cyberfree.sweep_kernels.score_tables`) on the evaluation starts; the scores equal
-those of :func:`cyberfree.metrics.evaluate` on the same design, bit for bit
+Paper Alg. 2 (one pass) per sensor set against the reference policy, with every mode of
+the actuator library as a candidate; in a one-pass projection a region's mean cost under a
+mode does not depend on the other candidates, so each actuator subset's table is the
+argmin over the columns of its own modes (ties to the lowest mode, as
+:func:`~cyberfree.synthesis.projection.project` breaks them). The distinct tables of a
+sensor set then run on the evaluation starts: for the paper's cell in one compiled call
+(:func:`cyberfree.sweep_kernels.score_tables`), for any other cell model one generated
+rollout per table that records the region code at every state. Either way the scores
+equal those of :func:`cyberfree.metrics.evaluate` on the same design, bit for bit
 (docs/explore.md).
 """
 
@@ -17,10 +19,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..metrics import Reference, kl_divergence
-from ..policies import RasterPolicy, mode_actuators
+from ..metrics import Reference, kl_divergence, transition_entropy
+from ..models.point import PointCell
+from ..policies import RasterPolicy, RegionPolicy, mode_actuators
 from ..scenario import Scenario
-from ..sensors import Comparator, region_map, sensor_pairs
+from ..sensors import Comparator, region_codes, region_map, sensor_pairs
 from ..simulate import initial_conditions
 from ..synthesis.projection import candidate_modes, projection_costs, stratified_starts
 from .space import DesignSpace
@@ -86,7 +89,7 @@ def _tables_of(cost: np.ndarray, modes: tuple[int, ...], space: DesignSpace
     vectors: list[np.ndarray] = []
     which: dict[int, int] = {}
     for a_mask in space.actuator_masks():
-        cols = [0] + [col[a] for a in space.actuators_of(a_mask)]
+        cols = [col[m] for m in space.modes_of(a_mask)]  # ascending: ties to the lowest mode
         best = np.asarray(modes, dtype=np.int64)[cols][np.argmin(filled[:, cols], axis=1)]
         key = best.tobytes()
         if key not in distinct:
@@ -98,13 +101,14 @@ def _tables_of(cost: np.ndarray, modes: tuple[int, ...], space: DesignSpace
 
 def project_sensor_set(inputs: SweepInputs, sensors: Sequence[Comparator]
                        ) -> tuple[np.ndarray, list[np.ndarray], dict[int, int]]:
-    """Paper Alg. 2, one pass, onto ``sensors`` with every library actuator as a candidate.
+    """Paper Alg. 2, one pass, onto ``sensors`` with every mode of the actuator library as
+    a candidate.
 
     Returns the region codes of D, the distinct per-region mode vectors over the space's
     actuator subsets, and actuator mask → vector index.
     """
     scn = inputs.scenario
-    modes = candidate_modes(scn, inputs.space.actuators)
+    modes = candidate_modes(scn, inputs.space.library_modes())
     # the one-pass projection of project(): the same stratified starts and candidate costs
     starts = stratified_starts(scn, sensors, scn.montecarlo.n_projection, scn.seeds.projection)
     codes = np.asarray(region_map(scn, sensors).codes, dtype=np.int64)
@@ -117,23 +121,80 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
                   vectors: Sequence[np.ndarray], starts: np.ndarray | None = None
                   ) -> list[ScoredTable]:
     """Closed-loop scores of region tables (one mode per code of ``codes``) over the
-    inputs' evaluation starts, in one compiled call."""
+    inputs' evaluation starts: the paper's cell in one compiled call, another cell model
+    one generated rollout per table."""
+    scn = inputs.scenario
+    sensors = tuple(sensors)
+    starts = inputs.starts if starts is None else starts
+    gx, gy = scn.montecarlo.kl_grid
+    (x0, x1), (y0, y1) = scn.bounds
+    hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
+    tables = [{int(c): int(m) for c, m in zip(codes, vec, strict=True)} for vec in vectors]
+    if isinstance(scn.cell_model, PointCell):
+        runs = _point_runs(scn, sensors, codes, vectors, starts, hbox)
+    else:
+        runs = [_model_run(scn, sensors, table, starts, hbox) for table in tables]
+    goal = scn.goal_state[:2]
+    alpha = scn.montecarlo.kl_alpha
+    n = len(starts)
+    scored = []
+    for table, (h, c, final, hist) in zip(tables, runs, strict=True):
+        scored.append(ScoredTable(
+            table=table, entropy_nats=h,
+            kl_nats=kl_divergence(inputs.ideal.histogram, hist, alpha),
+            mean_cost=float(c.mean()),
+            mean_cost_se=float(c.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0,
+            mean_final_distance=float(np.hypot(*(final[:, :2] - goal).T).mean())))
+    return scored
+
+
+#: one table's closed loop: graph entropy (nats), costs (n,), final states, histogram
+_Run = tuple[float, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _model_run(scn: Scenario, sensors: tuple[Comparator, ...], table: dict[int, int],
+               starts: np.ndarray, hbox: np.ndarray) -> _Run:
+    """One region table of a cell model other than the paper's, as
+    :func:`cyberfree.metrics.evaluate` runs it (the same kernel, starts and noise), with
+    the region code of every state recorded by the kernel instead of whole trajectories.
+    With receptor noise the policy reads noisy codes, and the FSM's transitions are those
+    of the regions visited: then the trajectories are recorded and their codes taken."""
+    from .. import kernels as K
+    from ..noise import noise_of
+    from ..simulate import _model_rollout, kernel_args
+
+    plan = RegionPolicy(sensors, table).plan(scn)
+    n, d, steps = len(starts), scn.cell_model.dim, scn.steps
+    gx, gy = scn.montecarlo.kl_grid
+    hist = np.zeros((K.N_CHUNKS, gx, gy), np.int64)
+    noisy_codes = noise_of(scn).sensor > 0.0
+    traj = np.empty((n, steps + 1, d) if noisy_codes else (0, 1, d))
+    traj_act = np.empty((n, steps) if noisy_codes else (0, 1), np.int32)
+    codes = np.zeros((0, 1) if noisy_codes else (n, steps + 1), np.int64)
+    cost, final, _ = _model_rollout(
+        scn, plan, np.ascontiguousarray(starts), kernel_args(scn, plan), np.zeros((0, 2), np.int64),
+        np.ascontiguousarray(plan.acts), np.full(n, -1, np.int32), hbox, hist, traj, traj_act,
+        0, None, codes=codes)
+    if noisy_codes:
+        codes = region_codes(traj[..., :2], scn, sensors)
+    return transition_entropy(codes).nats, cost, final, hist.sum(axis=0)
+
+
+def _point_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarray,
+                vectors: Sequence[np.ndarray], starts: np.ndarray, hbox: np.ndarray
+                ) -> list[_Run]:
+    """The paper's cell: every table of a sensor set in one call of the sweep kernel."""
     from ..noise import noise_of, physical_actuators
     from ..noise_kernels import score_tables_noisy
     from ..sweep_kernels import pair_slots, region_index, score_tables
 
-    scn = inputs.scenario
-    sensors = tuple(sensors)
     k = len(sensors)
     n_nodes = len(codes)
     modes = np.zeros((len(vectors), n_nodes + 1), np.int64)  # last column: off-D codes, σ0
     for t, vec in enumerate(vectors):
         modes[t, :n_nodes] = vec
     direct, node_keys, node_vals, node_shift = region_index(codes, k)
-    starts = inputs.starts if starts is None else starts
     gx, gy = scn.montecarlo.kl_grid
-    (x0, x1), (y0, y1) = scn.bounds
-    hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
     slots = pair_slots(n_nodes)
     noise = noise_of(scn)
     while True:  # more distinct transitions than slots (rare): again with four times as many
@@ -155,21 +216,8 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
         if not full.any():
             break
         slots *= 4
-    goal = scn.goal_state[:2]
-    alpha = scn.montecarlo.kl_alpha
-    n = len(starts)
-    scored = []
-    for t, vec in enumerate(vectors):
-        table = {int(c): int(m) for c, m in zip(codes, vec, strict=True)}
-        h = _entropy(k, pair_keys[t], pair_counts[t])
-        c = cost[t]
-        scored.append(ScoredTable(
-            table=table, entropy_nats=h,
-            kl_nats=kl_divergence(inputs.ideal.histogram, hist[t], alpha),
-            mean_cost=float(c.mean()),
-            mean_cost_se=float(c.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0,
-            mean_final_distance=float(np.hypot(*(final[t] - goal).T).mean())))
-    return scored
+    return [(_entropy(k, pair_keys[t], pair_counts[t]), cost[t], final[t], hist[t])
+            for t in range(len(vectors))]
 
 
 def score_sensor_set(inputs: SweepInputs, sensors: Sequence[Comparator],
@@ -229,8 +277,11 @@ def _failure_costs(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np
                    vectors: Sequence[np.ndarray], starts: np.ndarray
                    ) -> dict[tuple[int, int], float]:
     """(table index, actuator) → mean cost with that actuator broken, for every actuator a
-    table uses. A broken actuator exerts no force, as σ0 does, so the table with its mode
-    replaced by σ0 gives the same trajectories; distinct tables run in one call."""
+    table uses (the actuators of its modes)."""
+    if not isinstance(inputs.scenario.cell_model, PointCell):
+        return _model_failure_costs(inputs, sensors, codes, vectors, starts)
+    # the paper's cell: a broken source exerts no force, as σ0 does, so the table with its
+    # mode replaced by σ0 gives the same trajectories; distinct tables run in one call
     keys: list[tuple[int, int]] = []
     index: dict[bytes, int] = {}
     tables: list[np.ndarray] = []
@@ -243,3 +294,28 @@ def _failure_costs(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np
             keys.append((t, a, index[v.tobytes()]))
     scored = score_vectors(inputs, sensors, codes, tables, starts) if tables else []
     return {(t, a): scored[k].mean_cost for t, a, k in keys}
+
+
+def _model_failure_costs(inputs: SweepInputs, sensors: Sequence[Comparator],
+                         codes: np.ndarray, vectors: Sequence[np.ndarray], starts: np.ndarray
+                         ) -> dict[tuple[int, int], float]:
+    """A cell model's failures as its world applies them (``noise.fail``, the model's
+    ``broken_rows``): a Janus swimmer without torque still runs when told to turn, without
+    propulsion it turns in place. Each table is scored once per actuator its modes use."""
+    from dataclasses import replace
+
+    from ..noise import noise_of, with_noise
+
+    uses = inputs.space.mode_uses
+    scn = inputs.scenario
+    fail = noise_of(scn).fail
+    out: dict[tuple[int, int], float] = {}
+    for a in inputs.space.actuators:
+        using = [t for t, vec in enumerate(vectors)
+                 if any(a in uses[m] for m in set(vec.tolist()))]
+        if not using:
+            continue
+        broken = replace(inputs, scenario=with_noise(scn, fail=sorted({*fail, a})))
+        scored = score_vectors(broken, sensors, codes, [vectors[t] for t in using], starts)
+        out.update({(t, a): s.mean_cost for t, s in zip(using, scored, strict=True)})
+    return out

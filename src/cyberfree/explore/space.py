@@ -1,8 +1,11 @@
 """Which designs exist: subsets of a sensor library × subsets of an actuator library.
 
 A design is a non-empty subset of the scenario's distinct comparators (one per
-equivalence class, in library order) and a non-empty subset of its actuators (σ0 is
-always available). Its id packs both subsets as bit masks over the two libraries,
+equivalence class, in library order) and a non-empty subset of its cell model's physical
+actuators (1-based, ``cell_model.actuator_labels``). Its modes are σ0 and every mode whose
+actuators (``cell_model.mode_uses``) are all in the subset: for the paper's cell mode i
+uses actuator i, for the Janus swimmer ``run`` needs propulsion and ``left``/``right``
+propulsion and torque. Its id packs both subsets as bit masks over the two libraries,
 ``id = sensor_mask << n_actuators | actuator_mask``, so ids are stable for a given pair
 of libraries and sort sensor set by sensor set (docs/explore.md).
 """
@@ -24,12 +27,16 @@ def _popcount(mask: int) -> int:
 
 @dataclass(frozen=True)
 class DesignSpace:
-    """The sensor and actuator libraries a sweep draws from, and its size bounds."""
+    """The sensor and actuator libraries a sweep draws from, its size bounds, the cell's
+    actuator names (actuator i is ``actuator_names[i - 1]``) and the actuators each of its
+    modes needs (row order, σ0 first with none)."""
 
     sensors: tuple[Comparator, ...]
     actuators: tuple[int, ...]
     max_sensors: int
     max_actuators: int
+    actuator_names: tuple[str, ...]
+    mode_uses: tuple[frozenset[int], ...]
 
     @property
     def sensor_names(self) -> tuple[str, ...]:
@@ -61,6 +68,16 @@ class DesignSpace:
 
     def actuators_of(self, mask: int) -> tuple[int, ...]:
         return tuple(a for k, a in enumerate(self.actuators) if mask >> k & 1)
+
+    def modes_of(self, mask: int) -> tuple[int, ...]:
+        """The modes an actuator subset makes, ascending: σ0 and every mode whose actuators
+        are all in the subset."""
+        have = set(self.actuators_of(mask))
+        return tuple(m for m, uses in enumerate(self.mode_uses) if uses <= have)
+
+    def library_modes(self) -> tuple[int, ...]:
+        """The modes of the whole actuator library (the projection's candidates)."""
+        return self.modes_of((1 << len(self.actuators)) - 1)
 
     def label(self, design_id: int) -> str:
         """``"1/2,1/5:1,2,4"``: the design's sensors and actuators, library order."""
@@ -99,44 +116,62 @@ def _sensor_library(scn: Scenario, spec: str | Sequence[str] | None) -> tuple[Co
     return tuple(sorted(chosen, key=lambda c: (c.i, c.j)))
 
 
-def _actuator_library(scn: Scenario, spec: str | Sequence[int] | None) -> tuple[int, ...]:
+def _actuator_names(scn: Scenario) -> str:
+    labels = scn.cell_model.actuator_labels(scn)
+    return ", ".join(f"{k} {name}" for k, name in enumerate(labels, start=1))
+
+
+def actuator_id(scn: Scenario, item: str | int, option: str) -> int:
+    """The 1-based id of one of the cell's physical actuators, given by id or by name
+    (case-insensitive); SensorError naming ``option`` and the cell's actuators otherwise."""
+    labels = scn.cell_model.actuator_labels(scn)
+    n = len(labels)
+    text = str(item).strip()
+    by_name = {name.lower(): k for k, name in enumerate(labels, start=1)}
+    if text.lower() in by_name:
+        return by_name[text.lower()]
+    try:
+        a = int(text)
+    except ValueError:
+        raise SensorError(f"{option}: {text!r} is not an actuator of the "
+                          f"{scn.cell_model.kind} cell ({_actuator_names(scn)})") from None
+    if not 1 <= a <= n:
+        raise SensorError(f"{option}: actuator {a} does not exist; this scenario has "
+                          f"1..{n} (σ0 is always available)")
+    return a
+
+
+def _actuator_library(scn: Scenario, spec: str | Sequence[int | str] | None
+                      ) -> tuple[int, ...]:
+    n = len(scn.cell_model.actuator_labels(scn))
     if spec is None:
-        return tuple(range(1, scn.n_sources + 1))
+        return tuple(range(1, n + 1))
     items = spec.split(",") if isinstance(spec, str) else list(spec)
-    out: set[int] = set()
-    for item in items:
-        text = str(item).strip()
-        if not text:
-            continue
-        try:
-            a = int(text)
-        except ValueError:
-            raise SensorError(f"--actuators: {text!r} is not an actuator number "
-                              f"(1..{scn.n_sources})") from None
-        if not 1 <= a <= scn.n_sources:
-            raise SensorError(f"--actuators: actuator {a} does not exist; this scenario has "
-                              f"1..{scn.n_sources} (σ0 is always available)")
-        out.add(a)
+    out = {actuator_id(scn, item, "--actuators") for item in items if str(item).strip()}
     if not out:
         raise SensorError("--actuators: the actuator library is empty; give at least one of "
-                          f"1..{scn.n_sources}")
+                          f"1..{n}")
     return tuple(sorted(out))
 
 
 def design_space(scn: Scenario, sensors: str | Sequence[str] | None = None,
-                 actuators: str | Sequence[int] | None = None, *,
+                 actuators: str | Sequence[int | str] | None = None, *,
                  max_sensors: int | None = None, max_actuators: int | None = None
                  ) -> DesignSpace:
     """The design space of ``scn``: validated libraries (default: all distinct comparators,
-    all actuators) and optional bounds on the number of sensors and actuators of a design."""
+    all of the cell model's actuators, by id or name) and optional bounds on the number of
+    sensors and actuators of a design."""
     lib_s = _sensor_library(scn, sensors)
     lib_a = _actuator_library(scn, actuators)
     for name, value in (("--max-sensors", max_sensors), ("--max-actuators", max_actuators)):
         if value is not None and value < 1:
             raise SensorError(f"{name} must be at least 1; got {value}")
+    cell = scn.cell_model
     return DesignSpace(lib_s, lib_a,
                        len(lib_s) if max_sensors is None else min(max_sensors, len(lib_s)),
-                       len(lib_a) if max_actuators is None else min(max_actuators, len(lib_a)))
+                       len(lib_a) if max_actuators is None else min(max_actuators, len(lib_a)),
+                       tuple(cell.actuator_labels(scn)),
+                       tuple(frozenset(u) for u in cell.mode_uses(scn)))
 
 
 def parse_design(space: DesignSpace, text: str) -> int:
@@ -156,10 +191,12 @@ def parse_design(space: DesignSpace, text: str) -> int:
                               f"({', '.join(space.sensor_names)})")
         s_mask |= 1 << index[name]
     a_index = {a: k for k, a in enumerate(space.actuators)}
+    by_name = {space.actuator_names[a - 1].lower(): a for a in space.actuators}
     a_mask = 0
     for a in acts:
-        if not a.isdigit() or int(a) not in a_index:
+        a_id = int(a) if a.isdigit() else by_name.get(a.lower())
+        if a_id not in a_index:
             raise SensorError(f"--design: actuator {a!r} is not in the store's library "
                               f"({', '.join(map(str, space.actuators))})")
-        a_mask |= 1 << a_index[int(a)]
+        a_mask |= 1 << a_index[a_id]
     return space.design_id(s_mask, a_mask)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..metrics import evaluate, ideal_evaluation, ideal_reference
+from ..models.point import PointCell
 from ..policies import FixedMode, RasterPolicy
 from ..scenario import Scenario
 from ..sensors import NAMED_DESIGNS, SensorError, parse_sensors
@@ -118,7 +119,10 @@ def front_of_store(store: Store, objectives: Sequence[str]) -> tuple[Front, dict
 
 def _named_designs(scn: Scenario, space: DesignSpace) -> dict[str, int | None]:
     """Design id of the paper's low / medium / high with every library actuator (None when
-    the space cannot form it)."""
+    the space cannot form it); none for a cell other than the paper's (they are its
+    designs)."""
+    if not isinstance(scn.cell_model, PointCell):
+        return {}
     index = {c: k for k, c in enumerate(space.sensors)}
     full_a = (1 << len(space.actuators)) - 1
     out: dict[str, int | None] = {}
@@ -141,7 +145,7 @@ def _slug(label: str) -> str:
 
 
 def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | None = None,
-            actuators: str | Sequence[int] | None = None, max_sensors: int | None = None,
+            actuators: str | Sequence[int | str] | None = None, max_sensors: int | None = None,
             max_actuators: int | None = None, objectives: str | Sequence[str] | None = None,
             workers: int | None = None, scheduler: str | None = None,
             reference: RasterPolicy | None = None, hardware: bool = True,
@@ -479,5 +483,5 @@ def _baselines(scn: Scenario) -> dict:
                        "mean_final_distance": zero.mean_final_distance,
                        "n_sensors": 0, "n_actuators": 0, "regions": 1},
             "mpc": {"entropy_nats": None, "kl_nats": 0.0, "mean_cost": mpc.mean_cost,
-                    "mean_final_distance": mpc.mean_final_distance,
-                    "n_sensors": None, "n_actuators": scn.n_sources, "regions": None}}
+                    "mean_final_distance": mpc.mean_final_distance, "n_sensors": None,
+                    "n_actuators": len(scn.cell_model.actuator_labels(scn)), "regions": None}}

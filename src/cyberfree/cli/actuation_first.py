@@ -46,6 +46,17 @@ def parse_positive(text: str, option: str) -> float:
     return value
 
 
+def parse_count(text: str, option: str) -> int:
+    """An integer >= 1, or a one-line :class:`InputError`."""
+    try:
+        value = int(text)
+    except (TypeError, ValueError):
+        raise InputError(f"{option} must be an integer >= 1; got {text!r}") from None
+    if value < 1:
+        raise InputError(f"{option} must be an integer >= 1; got {text!r}")
+    return value
+
+
 @click.command("actuation-first")
 @scenario_option
 @click.option("--eps-h", "eps_h", default="1.25", show_default=True, metavar="FLOAT",
@@ -57,16 +68,21 @@ def parse_positive(text: str, option: str) -> float:
 @click.option("--chattering-resolution", "chattering_resolution", default="80x120",
               show_default=True, metavar="NXxNY",
               help="Raster of the chattering policy (Fig. 4), NXxNY.")
+@click.option("--rest-samples", "rest_samples", default="8", show_default=True, metavar="K",
+              help="Values of the coordinates past the position (the Janus heading) a "
+                   "cell's MIG is averaged over; the paper's cell is at rest (one state).")
 @click.option("--out", type=click.Path(path_type=Path), default=None, metavar="DIR",
               help="Write Fig. 3-5, policy.npz and result.json into this directory.")
 @json_option
 @user_errors
-def command(scenario, eps_h, eps_j, resolution, chattering_resolution, out, as_json) -> None:
+def command(scenario, eps_h, eps_j, resolution, chattering_resolution, rest_samples, out,
+            as_json) -> None:
     """Actuation first (paper Sec. V): Algorithm 1 from the null policy, chattering policy."""
     eps_h_v = parse_positive(eps_h, "--eps-h")
     eps_j_v = parse_positive(eps_j, "--eps-j")
     res = parse_resolution(resolution)
     chat_res = parse_resolution(chattering_resolution, "--chattering-resolution")
+    n_rest = parse_count(rest_samples, "--rest-samples")
     check_out_dir(out)
     scn = load_scenario(scenario)
 
@@ -75,7 +91,7 @@ def command(scenario, eps_h, eps_j, resolution, chattering_resolution, out, as_j
 
     progress = None if as_json else (lambda line: click.echo(line, err=True))
     result, chat = compute(scn, eps_h=eps_h_v, eps_j=eps_j_v, resolution=res,
-                           chattering_resolution=chat_res, progress=progress)
+                           chattering_resolution=chat_res, n_rest=n_rest, progress=progress)
     written: list[Path] = []
     if out is not None:
         figures = write_figures(scn, result, chat, out)

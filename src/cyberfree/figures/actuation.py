@@ -1,5 +1,6 @@
 """Figures of the actuation-first section: Fig. 3 (MIG line search along a line), Fig. 4
 (the chattering policy) and Fig. 5 (the iterates of Algorithm 1). From result objects only.
+Modes are labelled by the cell model's mode names.
 """
 
 from __future__ import annotations
@@ -8,7 +9,9 @@ from collections.abc import Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.patches import Patch
 
+from ..models.point import PointCell
 from ..scenario import Scenario
 from ..synthesis.chattering import ChatteringResult
 from ..synthesis.line_search import ActuationFirstResult, MigProfile
@@ -17,6 +20,18 @@ from .common import MODE_COLORS, plot_fsm, plot_policy_map, plot_trajectories
 __all__ = ["plot_line_search_profile", "plot_chattering", "plot_iterates"]
 
 _LEVELS = ("(a) minimum complexity", "(b) low complexity", "(c) high complexity")
+
+
+def _mode_legend(fig, scn: Scenario) -> None:
+    """A legend of the mode colours by name, for a cell whose modes are not the numbered
+    sources the workspace shows (the point cell's σn attracts to source n)."""
+    if isinstance(scn.cell_model, PointCell):
+        return
+    names = scn.cell_model.mode_names(scn)
+    handles = [Patch(facecolor=MODE_COLORS.get(i, "#7f7f7f"), edgecolor="k", lw=0.5,
+                     label=name) for i, name in enumerate(names)]
+    fig.legend(handles=handles, ncol=len(names), fontsize=7, loc="lower center",
+               frameon=False, title="modes", title_fontsize=7)
 
 
 def _runs(values: np.ndarray) -> list[tuple[int, int, int]]:
@@ -42,6 +57,7 @@ def plot_line_search_profile(scn: Scenario, profile: MigProfile,
     s = profile.coordinate
     edges = np.concatenate([[s[0]], (s[1:] + s[:-1]) / 2, [s[-1]]])
     n_modes = profile.mig.shape[1]
+    names = scn.cell_model.mode_names(scn)
     for j, (ax, g) in enumerate(zip(axes, gammas, strict=True)):
         vals = profile.values(g)
         assigned = profile.assigned(g)
@@ -51,7 +67,7 @@ def plot_line_search_profile(scn: Scenario, profile: MigProfile,
         for i in range(n_modes):
             # σ0's own colour is the background grey; draw its curve dark and dashed
             ax.plot(s, vals[:, i], color=MODE_COLORS.get(i, "#7f7f7f") if i else "#333333",
-                    ls="-" if i else "--", lw=1.6 if i else 1.0, label=f"σ{i}")
+                    ls="-" if i else "--", lw=1.6 if i else 1.0, label=names[i])
         ax.set_yscale("symlog", linthresh=1.0)
         n_used = len(np.unique(assigned))
         n_switch = int((np.diff(assigned) != 0).sum())
@@ -74,7 +90,11 @@ def plot_chattering(scn: Scenario, chat: ChatteringResult, ax=None):
     nx_cells = chat.policy.shape[0]
     title = (f"chattering policy: h = {chat.entropy_nats:.4f} nats, {chat.nodes} nodes"
              if np.isfinite(chat.entropy_nats) else "chattering policy")
-    return plot_policy_map(scn, chat.policy, ax=ax, resolution=4 * nx_cells, title=title)
+    fig = plot_policy_map(scn, chat.policy, ax=ax, resolution=4 * nx_cells, title=title)
+    if ax is None:
+        _mode_legend(fig, scn)
+        fig.subplots_adjust(bottom=0.12)
+    return fig
 
 
 def _value_panel(ax, text: str, colour: str = "k") -> None:
@@ -124,7 +144,9 @@ def plot_iterates(scn: Scenario, result: ActuationFirstResult,
                             ha="right", va="center", fontsize=11, fontweight="bold")
     fig.suptitle(f"Algorithm 1 iterates — stopped: {result.stop_reason.value}",
                  fontsize=10)
+    _mode_legend(fig, scn)
+    bottom = 0.01 if isinstance(scn.cell_model, PointCell) else 0.5 / fig.get_figheight()
     # fixed margins: tight_layout over 6·n axes costs more than the drawing
-    fig.subplots_adjust(left=0.6 / fig.get_figwidth(), right=0.99, bottom=0.01,
+    fig.subplots_adjust(left=0.6 / fig.get_figwidth(), right=0.99, bottom=bottom,
                         top=1 - 0.55 / fig.get_figheight(), wspace=0.08, hspace=0.2)
     return fig

@@ -21,17 +21,18 @@ FIGURES = {"fig3_line_search": "fig3_line_search", "fig4_chattering": "fig4_chat
 
 def compute(scn: Scenario, *, eps_h: float = 1.25, eps_j: float = 10.0,
             resolution: tuple[int, int] = (40, 60),
-            chattering_resolution: tuple[int, int] = (80, 120),
+            chattering_resolution: tuple[int, int] = (80, 120), n_rest: int = 8,
             progress: Callable[[str], None] | None = None
             ) -> tuple[ActuationFirstResult, ChatteringResult]:
     """Algorithm 1 from the null policy, then the chattering policy following its result.
 
     The Algorithm 1 result is remembered (:func:`store_cached`) so later stages reuse it
-    through ``actuation_first_cached``.
+    through ``actuation_first_cached``. ``n_rest``: the rest samples a cell's MIG is
+    averaged over (a model with coordinates past the position, docs/models.md §4).
     """
     result = actuation_first(scn, resolution=resolution, eps_h=eps_h, eps_j=eps_j,
-                             progress=progress)
-    store_cached(scn, result, resolution=resolution, eps_h=eps_h, eps_j=eps_j)
+                             n_rest=n_rest, progress=progress)
+    store_cached(scn, result, resolution=resolution, eps_h=eps_h, eps_j=eps_j, n_rest=n_rest)
     if progress:
         progress(f"chattering policy on {chattering_resolution[0]}x{chattering_resolution[1]}")
     chat = chattering_policy(scn, result.final, resolution=chattering_resolution)
@@ -63,7 +64,7 @@ def run_stage(scn: Scenario, fig_dir: Path, echo: Callable[[str], None] = print,
     """Compute the section, write its figures; (metrics, figures, Algorithm 1 result).
 
     ``options`` go to :func:`compute` (``eps_h``, ``eps_j``, ``resolution``,
-    ``chattering_resolution``, ``progress``).
+    ``chattering_resolution``, ``n_rest``, ``progress``).
     """
     t0 = time.perf_counter()
     result, chat = compute(scn, **options)

@@ -2,10 +2,12 @@
 
 The reading of the paper: docs/method.md §6.3.
 
-Each cell centre gets one seeded velocity, uniform in ``[−vmax, vmax]²``, and the mode that
-minimises the episode cost of holding it for the MPC horizon T from that state and then
-following a given policy (the final Algorithm 1 policy) until tf. Where modes are nearly
-as good as each other, the sampled velocity decides, and the map chatters.
+Each cell centre gets one seeded value of the coordinates past the position (the paper's
+cell: a velocity uniform in ``[−vmax, vmax]²``; another model: its ``sample_rest``, e.g.
+the Janus heading), and the mode that minimises the episode cost of holding it for the MPC
+horizon T from that state and then following a given policy (the final Algorithm 1 policy)
+until tf. Where modes are nearly as good as each other, the sampled value decides, and the
+map chatters.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..metrics import Evaluation, Reference, evaluate, ideal_reference
+from ..models.point import PointCell
 from ..policies import RasterPolicy
 from ..scenario import Scenario
 from ..simulate import rollout
@@ -27,7 +30,9 @@ class ChatteringResult:
     """The chattering raster, the costs that chose it, and its evaluation (docs/method.md §5.3)."""
 
     policy: RasterPolicy = field(repr=False)
-    velocities: np.ndarray = field(repr=False)  # (nx, ny, 2) sampled velocity per cell
+    #: (nx, ny, d − 2) the sampled coordinates past the position per cell (the velocity of
+    #: the paper's cell, the heading of the Janus swimmer)
+    rest: np.ndarray = field(repr=False)
     costs: np.ndarray = field(repr=False)  # (nx, ny, modes) episode cost per held mode
     entropy_nats: float
     nodes: int
@@ -37,6 +42,11 @@ class ChatteringResult:
     mean_cost: float
     seed: int
     positions: np.ndarray | None = field(default=None, repr=False)  # (n, T+1, 2) float32
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """The paper cell's name for :attr:`rest`: the sampled velocity per cell."""
+        return self.rest
 
     @property
     def entropy_bits(self) -> float:
@@ -70,6 +80,15 @@ def hold_then_follow_costs(scn: Scenario, follow: RasterPolicy, states: np.ndarr
     return held.cost - terminal + rest.cost
 
 
+def _sample_rest(scn: Scenario, rng: np.random.Generator, n: int) -> np.ndarray:
+    """The coordinates past the position of ``n`` cells: the paper cell's velocity uniform in
+    ``[−vmax, vmax]²`` (Fig. 4; its starts are at rest), another model's ``sample_rest``."""
+    if isinstance(scn.cell_model, PointCell):
+        vmax = scn.dynamics.vmax
+        return rng.uniform(-vmax, vmax, (n, 2))
+    return np.asarray(scn.cell_model.sample_rest(rng, n), dtype=np.float64)
+
+
 def chattering_policy(scn: Scenario, follow: RasterPolicy, *,
                       resolution: tuple[int, int] = (80, 120), seed: int | None = None,
                       reference: Reference | str | None = "mpc",
@@ -77,7 +96,8 @@ def chattering_policy(scn: Scenario, follow: RasterPolicy, *,
     """The pointwise optimal raster (Fig. 4), evaluated like any design (docs/method.md §6.3, §5.3).
 
     All cells × modes are one batch of rollouts. ``seed`` (default
-    ``scn.seeds.chattering``) draws the velocities; ties go to the lowest mode number.
+    ``scn.seeds.chattering``) draws the velocities (another model: its other coordinates);
+    ties go to the lowest mode number.
     """
     nx, ny = resolution
     if nx <= 0 or ny <= 0:
@@ -85,11 +105,9 @@ def chattering_policy(scn: Scenario, follow: RasterPolicy, *,
     seed = scn.seeds.chattering if seed is None else seed
     grid = RasterPolicy.null(scn, (nx, ny))
     centres = grid.cell_centres().reshape(-1, 2)
-    rng = np.random.default_rng(seed)
-    vmax = scn.dynamics.vmax
-    vel = rng.uniform(-vmax, vmax, (len(centres), 2))
-    n_modes = scn.n_sources + 1
-    states = np.repeat(np.column_stack([centres, vel]), n_modes, axis=0)
+    rest = _sample_rest(scn, np.random.default_rng(seed), len(centres))
+    n_modes = scn.n_modes
+    states = np.repeat(np.column_stack([centres, rest]), n_modes, axis=0)
     modes = np.tile(np.arange(n_modes, dtype=np.int32), len(centres))
     costs = hold_then_follow_costs(scn, follow, states, modes).reshape(nx, ny, n_modes)
     policy = RasterPolicy(np.argmin(costs, axis=-1), scn.bounds)
@@ -104,6 +122,6 @@ def chattering_policy(scn: Scenario, follow: RasterPolicy, *,
         kl = nan if ev.kl_nats is None else float(ev.kl_nats)
         dist, cost = float(ev.mean_final_distance), float(ev.mean_cost)
         pos = ev.states[..., :2].astype(np.float32)
-    return ChatteringResult(policy=policy, velocities=vel.reshape(nx, ny, 2), costs=costs,
+    return ChatteringResult(policy=policy, rest=rest.reshape(nx, ny, -1), costs=costs,
                             entropy_nats=ent_nats, nodes=nodes, edges=int(edges), kl_nats=kl,
                             mean_final_distance=dist, mean_cost=cost, seed=seed, positions=pos)

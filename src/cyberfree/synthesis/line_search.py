@@ -1,8 +1,10 @@
 """Algorithm 1 — actuation first: mode insertion gradient + line search (paper Sec. V, Alg. 1).
 
 From a start policy (default: σ0 everywhere), every iteration computes the mode insertion
-gradient ``d^k`` of every raster cell (at rest) against the current policy in one batched
-compiled pass, then searches the step size: cell ``s`` switches to ``i* = argmin_i d_i(s)``
+gradient ``d^k`` of every raster cell (at rest for the paper's cell; for a model with more
+coordinates past the position, such as the Janus heading, the mean over K sampled values of
+them, the same for every cell) against the current policy in one batched compiled pass,
+then searches the step size: cell ``s`` switches to ``i* = argmin_i d_i(s)``
 when ``−γ·d_{i*}(s) > 1`` — reading the policy as a one-hot vector, that is where mode i*
 overtakes the default control in ``σ^k − γ·d^k`` (Fig. 3). γ restarts at γ₀ and doubles until
 the mean episode cost over the fixed line-search starts drops by at least ε_J. A candidate
@@ -36,11 +38,15 @@ __all__ = [
     "actuation_first_cached",
     "store_cached",
     "cell_states",
+    "rest_samples",
     "switch_cells",
 ]
 
 #: bump when the algorithm changes what it returns, so on-disk caches are recomputed
 ALGORITHM_VERSION = 1
+#: second word of the rest samples' seed ``(seeds.line_search, REST_STREAM)``: a stream
+#: apart from the line-search starts drawn from ``seeds.line_search`` itself
+REST_STREAM = 1
 
 Progress = Callable[[str], None] | None
 
@@ -100,7 +106,7 @@ class MigProfile:
     positions: np.ndarray  # (n, 2) points on the line
     coordinate: np.ndarray  # (n,) the coordinate along the line (for the x axis)
     axis: str  # "x" or "y": which coordinate varies
-    mig: np.ndarray  # (n, modes) d^0 at rest
+    mig: np.ndarray  # (n, modes) d^0 (at rest, or the mean over the rest samples)
     modes: np.ndarray  # (n,) σ⁰ on the line
     gammas: tuple[float, float, float]  # minimum, low, high complexity
 
@@ -150,12 +156,33 @@ class ActuationFirstResult:
 
 # -- the update rule -------------------------------------------------------------------------
 
-def cell_states(policy: RasterPolicy) -> np.ndarray:
-    """States at rest at every cell centre, shape (nx·ny, 4), row-major like ``modes``."""
-    c = policy.cell_centres().reshape(-1, 2)
-    states = np.zeros((len(c), 4))
-    states[:, :2] = c
+def cell_states(policy: RasterPolicy, rest: np.ndarray | None = None) -> np.ndarray:
+    """States at every cell centre, row-major like ``modes``: at rest, (nx·ny, 4) (the
+    paper's cell), or with ``rest`` (K, d − 2) each centre once per row of ``rest``
+    (cell-major), shape (nx·ny·K, d)."""
+    return _states_at(policy.cell_centres().reshape(-1, 2),
+                      np.zeros((1, 2)) if rest is None else rest)
+
+
+def _states_at(positions: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """Every position (n, 2) with every row of ``rest`` (K, d − 2): (n·K, d), cell-major."""
+    n, k = len(positions), len(rest)
+    states = np.empty((n * k, 2 + rest.shape[1]))
+    states[:, :2] = np.repeat(positions, k, axis=0)
+    states[:, 2:] = np.tile(rest, (n, 1))
     return states
+
+
+def rest_samples(scn: Scenario, k: int, seed: int | None = None) -> np.ndarray:
+    """K values of the coordinates past the position, (K, d − 2), from the model's
+    ``sample_rest`` seeded ``(seed, REST_STREAM)`` (default seed ``seeds.line_search``);
+    a single row when they are all equal (the point cell at rest: one sample is the mean)."""
+    if k < 1:
+        raise ValueError(f"k must be >= 1; got {k}")
+    seed = scn.seeds.line_search if seed is None else seed
+    rest = np.asarray(scn.cell_model.sample_rest(np.random.default_rng([seed, REST_STREAM]), k),
+                      dtype=np.float64).reshape(k, scn.cell_model.dim - 2)
+    return rest[:1] if np.all(rest == rest[:1]) else rest
 
 
 def switch_cells(modes: np.ndarray, mig: np.ndarray, gamma: float) -> np.ndarray:
@@ -184,22 +211,22 @@ def _start_raster(scn: Scenario, start: Policy | None,
 
 def _line_profile(scn: Scenario, policy: RasterPolicy, mig_fn, gamma1: float | None,
                   gamma0: float, gamma_max: float, n: int = 400) -> MigProfile:
-    """d⁰ along a vertical line: the raster column through the source nearest the goal.
+    """d⁰ along a vertical line: the raster column through the source nearest the goal (the
+    goal's own column without sources). ``mig_fn`` maps positions (n, 2) to d (n, modes).
 
     On the paper scenario that is x = 1.05, beside sources 1, 3 and 5, where the MIG is
     strongest, so the three step sizes show one mode, a few, and the pointwise optimum.
     """
     (x0, x1), (y0, y1) = scn.bounds
     src = scn.source_xy
-    near = src[np.argmin(np.hypot(*(src - scn.goal_state[:2]).T))]
+    goal = scn.goal_state[:2]
+    near = src[np.argmin(np.hypot(*(src - goal).T))] if len(src) else goal
     nx = policy.shape[0]
     col = int(np.clip((near[0] - x0) / (x1 - x0) * nx, 0, nx - 1))
     x_line = x0 + (col + 0.5) * (x1 - x0) / nx
     ys = np.linspace(y0, y1, n)
     pos = np.column_stack([np.full(n, x_line), ys])
-    states = np.zeros((n, 4))
-    states[:, :2] = pos
-    d = mig_fn(states)
+    d = mig_fn(pos)
     modes = policy.actuators(scn, pos).astype(np.int64)
     descent = -d.min(axis=1)
     descent = descent[descent > 0]
@@ -237,6 +264,7 @@ def actuation_first(
     gamma_max: float = 1e6,
     max_iter: int = 50,
     reference: Reference | str = "mpc",
+    n_rest: int = 8,
     progress: Progress = None,
 ) -> ActuationFirstResult:
     """Algorithm 1 of the paper (docs/method.md §6): a low-complexity raster policy by MIG search.
@@ -253,6 +281,9 @@ def actuation_first(
     gamma0, growth, gamma_max : line search: γ = γ₀·growᵏ until J drops by ε_J or γ > γ_max.
     max_iter : cap on accepted iterations.
     reference : ideal controller for KL (default the discrete MPC).
+    n_rest : K, the values of the coordinates past the position a cell's MIG is
+        averaged over (:func:`rest_samples`, seed ``seeds.line_search``); the point cell
+        is at rest, one state per cell whatever K.
     progress : callable receiving one terminal line per event; None = silent.
     """
     if eps_h <= 0 or eps_j <= 0:
@@ -261,24 +292,31 @@ def actuation_first(
         raise ValueError("need gamma0 > 0, growth > 1 and gamma_max >= gamma0")
     if max_iter < 0:
         raise ValueError(f"max_iter must be >= 0; got {max_iter}")
+    if n_rest < 1:
+        raise ValueError(f"n_rest must be >= 1; got {n_rest}")
     say = progress or (lambda _msg: None)
     if isinstance(reference, str):
         reference = ideal_reference(scn, reference)
     policy = _start_raster(scn, start, resolution)
-    states = cell_states(policy)
+    rest = rest_samples(scn, n_rest)
+    centres = policy.cell_centres().reshape(-1, 2)
     starts = initial_conditions(scn, scn.montecarlo.n_line_search, scn.seeds.line_search)
 
     def objective(p: RasterPolicy) -> float:
         return float(rollout(scn, p, starts).cost.mean())
 
-    def mig_of(p: RasterPolicy, s: np.ndarray = states) -> np.ndarray:
-        return mode_insertion_gradient(scn, s, nominal=p)
+    def mig_of(p: RasterPolicy, positions: np.ndarray = centres) -> np.ndarray:
+        """d at ``positions`` (n, 2): the mean over the rest samples."""
+        d = mode_insertion_gradient(scn, _states_at(positions, rest), nominal=p)
+        d = d.reshape(len(positions), len(rest), -1)
+        return d[:, 0] if len(rest) == 1 else d.mean(axis=1)
 
     params = {"resolution": list(policy.shape), "eps_h": eps_h, "eps_j": eps_j,
               "gamma0": gamma0, "growth": growth, "gamma_max": gamma_max,
               "max_iter": max_iter, "n_line_search": scn.montecarlo.n_line_search,
               "seed_line_search": scn.seeds.line_search, "n_eval": reference.n,
-              "seed_eval": reference.seed, "reference": reference.controller}
+              "seed_eval": reference.seed, "reference": reference.controller,
+              "n_rest": len(rest)}
 
     J = objective(policy)
     d = mig_of(policy)
@@ -356,6 +394,8 @@ def _cache_key(scn: Scenario, kwargs: dict) -> str:
     bound = sig.bind_partial(scn, **kwargs)
     bound.apply_defaults()
     spec = {k: v for k, v in bound.arguments.items() if k not in ("scn", "start", "progress")}
+    # keyed by the samples used: the point cell at rest uses one whatever K
+    spec["n_rest"] = len(rest_samples(scn, spec["n_rest"])) if spec["n_rest"] >= 1 else 0
     if not isinstance(spec["reference"], str):
         raise TypeError("the cache keys reference controllers by name")
     start = bound.arguments["start"]

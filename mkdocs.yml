@@ -21,6 +21,7 @@ nav:
   - Home: index.md
   - Method: method.md
   - Exploring a design space: explore.md
+  - Write your own cell: models.md
   - API reference:
       - Overview: api/index.md
       - Scenarios: api/scenario.md
@@ -32,6 +33,7 @@ nav:
       - Reproduction and benchmark: api/pipeline.md
       - Design-space exploration: api/explore.md
       - A noisy world: api/noise.md
+      - Cell models: api/models.md
 
 # strict builds fail on any of these: a broken link or anchor, a page missing from the nav
 validation:

@@ -311,3 +311,24 @@ def test_the_point_cell_uses_the_template_itself():
     assert kernels_for(models.JanusSwimmer) is kernels_for(models.JanusSwimmer)
     assert kernels_for(models.JanusSwimmer) is not generic
     assert K.rollout is not generic.rollout
+
+
+def test_every_public_name_of_the_models_package_is_on_its_api_page():
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parent.parent / "docs" / "api" / "models.md").read_text()
+    documented = {line.split()[1].rsplit(".", 1)[-1] for line in page.splitlines()
+                  if line.startswith("::: ")}
+    assert set(models.__all__) <= documented, set(models.__all__) - documented
+
+
+def test_bench_measures_the_janus_swimmer():
+    from cyberfree.bench import bench_janus
+
+    janus = cf.load_scenario("janus")
+    raster = benchmark_policy(janus).modes
+    assert raster.max() == janus.n_modes - 1 and raster.min() == 0
+    seconds, steps = bench_janus(500, repeats=1)
+    assert seconds > 0 and steps == janus.steps
+    # the paper's benchmark raster is unchanged: its modes mod 7, as pinned before
+    assert benchmark_policy(cf.paper_scenario()).modes.max() == 6

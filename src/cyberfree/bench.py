@@ -16,14 +16,15 @@ from .simulate import initial_conditions, rollout
 from .synthesis.projection import candidate_modes, mode_rollouts, stratified_starts
 
 __all__ = ["BenchResult", "bench_raster", "bench_projection", "bench_region", "bench_scoring",
-           "benchmark_policy", "benchmark_region_policy", "run_bench"]
+           "bench_janus", "benchmark_policy", "benchmark_region_policy", "run_bench"]
 
 
 def benchmark_policy(scn: Scenario, shape: tuple[int, int] = (80, 120)) -> RasterPolicy:
-    """The benchmark raster: cell (i, j) holds mode ``((i·ny + j)·7919) mod 7``."""
+    """The benchmark raster: cell (i, j) holds mode ``((i·ny + j)·7919) mod n_modes`` (mod 7
+    for the paper's cell)."""
     nx, ny = shape
     i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    return RasterPolicy(((i * ny + j) * 7919) % 7, scn.bounds)
+    return RasterPolicy(((i * ny + j) * 7919) % scn.n_modes, scn.bounds)
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,9 @@ class BenchResult:
     tables over the same evaluation starts, with histogram and transition counts.
     ``region_*``: the benchmark region design (:func:`benchmark_region_policy`), fixed
     horizon, noiseless, with diffusion, and with diffusion and sensor noise.
+    ``janus_*``: the benchmark raster on the Janus swimmer's scenario with its noise
+    (translational and rotational diffusion), fixed horizon, through the kernels generated
+    for the model (docs/models.md §2).
     """
 
     rollout_steps_per_s: float
@@ -54,6 +58,8 @@ class BenchResult:
     region_diffusion_steps_per_s: float = 0.0
     region_noisy_steps_per_s: float = 0.0
     region_trajectories: int = 0
+    janus_steps_per_s: float = 0.0
+    janus_trajectories: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -148,6 +154,15 @@ def bench_region(scn: Scenario, n: int, repeats: int = 3) -> tuple[float, float,
     return best[0], best[1], best[2]
 
 
+def bench_janus(n: int, repeats: int = 3) -> tuple[float, int]:
+    """Seconds of the best call for ``n`` trajectories of the Janus swimmer under the
+    benchmark raster in its noisy world, and the steps of one episode."""
+    from .scenario import load_scenario
+
+    scn = load_scenario("janus")
+    return bench_raster(scn, n, repeats), scn.steps
+
+
 def run_bench(n: int = 1_000_000, repeats: int = 3, scn: Scenario | None = None) -> BenchResult:
     """Throughputs (trajectory-steps/s) of the raster, projection and scoring workloads, and
     the 1000-rollout discrete-MPC time."""
@@ -161,6 +176,7 @@ def run_bench(n: int = 1_000_000, repeats: int = 3, scn: Scenario | None = None)
     n_region = max(1, n // 5)
     r_quiet, r_diff, r_noisy = bench_region(scn, n_region, repeats)
     region = n_region * scn.steps
+    j_best, j_steps = bench_janus(n_region, repeats)
     return BenchResult(rollout_steps_per_s=n * scn.steps / best, threads=numba.get_num_threads(),
                        trajectories=n, steps=scn.steps, best_seconds=best, mpc_1000_seconds=mpc,
                        projection_steps_per_s=p_steps / p_best, projection_trajectories=p_traj,
@@ -168,4 +184,6 @@ def run_bench(n: int = 1_000_000, repeats: int = 3, scn: Scenario | None = None)
                        scoring_designs=s_designs, scoring_seconds=s_best,
                        region_steps_per_s=region / r_quiet,
                        region_diffusion_steps_per_s=region / r_diff,
-                       region_noisy_steps_per_s=region / r_noisy, region_trajectories=n_region)
+                       region_noisy_steps_per_s=region / r_noisy, region_trajectories=n_region,
+                       janus_steps_per_s=n_region * j_steps / j_best,
+                       janus_trajectories=n_region)

@@ -1,0 +1,73 @@
+"""A crawling cell (docs/models.md §5): it crawls at constant speed straight toward the
+source its switched-on actuator points at, never past it, and diffuses."""
+
+import math
+
+import numpy as np
+from numba import njit
+from pydantic import Field
+
+from cyberfree.models import CellModel, ModelParams
+
+
+@njit(cache=True, inline="always")
+def crawl_step(s, row, par, z, out):
+    """par = (dt, speed, σ, x1, y1, x2, y2, ...); row j = 1: crawl toward source j,
+    at most onto it."""
+    out[0] = s[0] + par[2] * z[0]
+    out[1] = s[1] + par[2] * z[1]
+    for j in range(row.shape[0]):
+        dx, dy = par[3 + 2 * j] - s[0], par[4 + 2 * j] - s[1]
+        r = math.hypot(dx, dy)
+        if row[j] != 0.0 and r > 0.0:
+            out[0] += min(par[0] * par[1], r) * dx / r
+            out[1] += min(par[0] * par[1], r) * dy / r
+
+
+@njit(cache=True, inline="always")
+def crawl_jacobian(s, row, par, out):
+    """∂step/∂s: a step of length k = dt·speed along d/r has ∂/∂s = −(k/r)·I + (k/r³)·d dᵀ;
+    a step that lands on the source has ∂/∂s = −I."""
+    out[:, :] = 0.0
+    out[0, 0] = out[1, 1] = 1.0
+    k = par[0] * par[1]
+    for j in range(row.shape[0]):
+        dx, dy = par[3 + 2 * j] - s[0], par[4 + 2 * j] - s[1]
+        r = math.hypot(dx, dy)
+        if row[j] != 0.0 and r > 0.0:
+            a, b = (k / r, k / r**3) if r > k else (1.0, 0.0)
+            out[0, 0] += b * dx * dx - a
+            out[0, 1] += b * dx * dy
+            out[1, 0] += b * dx * dy
+            out[1, 1] += b * dy * dy - a
+
+
+class CrawlParams(ModelParams):
+    """speed: how fast the cell crawls (workspace units per second)."""
+
+    speed: float = Field(0.4, gt=0, le=100, allow_inf_nan=False)
+
+
+class Crawler(CellModel):
+    """State (x, y); actuator i makes the cell crawl toward source i (mode i)."""
+
+    kind = "crawler"
+    state_names = ("x", "y")
+    actuator_names = ()  # one per source: see actuator_labels
+    n_noise = 2
+    Params = CrawlParams
+    step = crawl_step
+    jacobian = crawl_jacobian
+
+    def actuator_labels(self, scn):
+        return tuple(f"source {i}" for i in range(1, scn.n_sources + 1))
+
+    def mode_rows(self, scn):
+        return np.eye(scn.n_sources + 1, scn.n_sources, k=-1)  # row 0: σ0, nothing on
+
+    def mode_names(self, scn):
+        return ("σ0",) + tuple(f"σ{i}" for i in range(1, scn.n_sources + 1))
+
+    def step_parameters(self, scn, noise):
+        sigma = math.sqrt(2.0 * noise.diffusion * scn.dt)
+        return np.concatenate([[scn.dt, self.params.speed, sigma], scn.source_xy.ravel()])

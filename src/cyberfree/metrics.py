@@ -19,7 +19,7 @@ from .policies import (
     RegionPolicy,
 )
 from .scenario import Scenario
-from .sensors import count_regions
+from .sensors import sensed_regions
 from .simulate import initial_conditions, rollout
 
 __all__ = [
@@ -116,11 +116,12 @@ def fsm_nodes(policy: Policy, scn: Scenario, positions: np.ndarray) -> tuple[np.
 
 
 def _region_count(scn: Scenario, policy: RegionPolicy | ContinuousRegionPolicy) -> int:
-    return count_regions(scn, policy.sensors)
+    return sensed_regions(scn, policy.sensors).n_regions
 
 
 def graph_entropy(policy: Policy, scn: Scenario, positions: np.ndarray) -> GraphEntropy:
-    """Graph entropy of ``policy`` along its own trajectories ``positions`` (n, T, 2)."""
+    """Graph entropy of ``policy`` along its own trajectories: ``positions`` (n, T, 2), or
+    states (n, T, d) for a cell whose readings depend on more than its position."""
     labels, n_nodes = fsm_nodes(policy, scn, positions)
     return transition_entropy(labels, n_nodes)
 
@@ -267,7 +268,7 @@ def evaluate(scn: Scenario, policy: Policy, *, name: str = "design",
     starts = initial_conditions(scn, n, seed)
     res = rollout(scn, policy, starts, record=True, histogram=tuple(scn.montecarlo.kl_grid))
     try:
-        ent: GraphEntropy | None = graph_entropy(policy, scn, res.positions)
+        ent: GraphEntropy | None = graph_entropy(policy, scn, res.states)
     except TypeError:
         ent = None
     kl = None

@@ -17,7 +17,7 @@ import numpy as np
 
 from . import kernels as K
 from .scenario import Scenario
-from .sensors import Comparator, region_codes, sensor_pairs
+from .sensors import Comparator, region_codes, sensed_codes, sensor_pairs
 
 __all__ = [
     "Plan",
@@ -168,8 +168,19 @@ class _SensedPolicy(Policy):
         return tuple(c.name for c in self.sensors)
 
     def codes(self, scn: Scenario, positions: np.ndarray) -> np.ndarray:
-        """Region code of each position: bit k is sensor k's reading."""
-        return region_codes(positions, scn, self.sensors)
+        """Region code of each position (..., 2) or state (..., d): bit k is sensor k's
+        reading. A cell whose readings depend on more than its position (the Janus cap)
+        needs whole states."""
+        arr = np.asarray(positions, dtype=np.float64)
+        cell = scn.cell_model
+        if cell.senses_position_only():
+            return region_codes(arr[..., :2], scn, self.sensors)
+        if arr.shape[-1] != cell.dim:
+            from .models.base import ModelError
+
+            raise ModelError(f"the {cell.kind} cell's readings depend on its whole state "
+                             f"({', '.join(cell.state_names)}); a position map does not apply")
+        return sensed_codes(arr, scn, self.sensors)
 
 
 @dataclass(frozen=True, eq=False)

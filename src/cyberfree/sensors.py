@@ -27,6 +27,10 @@ __all__ = [
     "bisector",
     "comparator_library",
     "count_regions",
+    "sample_in_sensed",
+    "sample_states",
+    "sensed_codes",
+    "sensed_regions",
     "distinct_comparators",
     "equivalence_classes",
     "parse_sensors",
@@ -233,6 +237,85 @@ def region_codes(positions: np.ndarray, scn: Scenario,
         for k, (ci, cj) in enumerate(col):  # loop over sensors, vectorised over positions
             acc |= (r2[ci] < r2[cj]).astype(np.int64) << np.int64(k)
     return codes.reshape(out_shape)
+
+
+def sensed_codes(states: np.ndarray, scn: Scenario,
+                 sensors: Sequence[Comparator]) -> np.ndarray:
+    """Region code of each state (n, d) as the cell model reads it (docs/models.md §1): from
+    the position alone (:func:`region_codes`) or, for a model whose readings depend on more
+    (the Janus cap), through its compiled reading."""
+    st = np.ascontiguousarray(np.asarray(states, dtype=np.float64))
+    cell = scn.cell_model
+    if cell.senses_position_only():
+        return region_codes(st[..., :2], scn, sensors)
+    from .models.compile import kernels_for
+    from .noise import NoiseModel
+
+    flat = st.reshape(-1, cell.dim)
+    par = np.ascontiguousarray(cell.step_parameters(scn, NoiseModel()), dtype=np.float64)
+    codes = kernels_for(type(cell)).state_codes(flat, par, np.ascontiguousarray(scn.source_xy),
+                                                float(scn.dynamics.eps) ** 2,
+                                                sensor_pairs(tuple(sensors)))
+    return codes.reshape(st.shape[:-1])
+
+
+#: states sampled to find the regions of a cell whose readings depend on more than position
+CENSUS_STATES = 200_000
+#: their seed (a fixed one: the regions of a design are a property of the cell)
+CENSUS_SEED = 20260101
+
+
+def sample_states(scn: Scenario, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` states: positions uniform in D, the other coordinates from the cell model."""
+    (x0, x1), (y0, y1) = scn.bounds
+    cell = scn.cell_model
+    st = np.zeros((n, cell.dim))
+    st[:, 0] = rng.uniform(x0, x1, n)
+    st[:, 1] = rng.uniform(y0, y1, n)
+    st[:, 2:] = cell.sample_rest(rng, n)
+    return st
+
+
+def sensed_regions(scn: Scenario, sensors: Sequence[Comparator]) -> RegionMap:
+    """The regions a cell can sense with ``sensors``: the exact polygons of D
+    (:func:`region_map`) when readings depend on the position alone; otherwise the codes
+    read over :data:`CENSUS_STATES` sampled states (no polygons; ``areas`` is the share
+    of states, ``centroids`` their mean position), docs/models.md §1."""
+    sensors = tuple(sensors)
+    if scn.cell_model.senses_position_only():
+        return region_map(scn, sensors)
+    st = sample_states(scn, CENSUS_STATES, np.random.default_rng(CENSUS_SEED))
+    codes = sensed_codes(st, scn, sensors)
+    uniq, inv, counts = np.unique(codes, return_inverse=True, return_counts=True)
+    (x0, x1), (y0, y1) = scn.bounds
+    cx = np.bincount(inv, weights=st[:, 0], minlength=len(uniq)) / counts
+    cy = np.bincount(inv, weights=st[:, 1], minlength=len(uniq)) / counts
+    return RegionMap(sensors, _frozen(uniq.astype(np.int64)), (),
+                     _frozen(counts / counts.sum() * (x1 - x0) * (y1 - y0)),
+                     _frozen(np.column_stack([cx, cy])))
+
+
+def sample_in_sensed(scn: Scenario, rmap: RegionMap, n_per_region: int, seed: int,
+                     max_draws: int = 20 * CENSUS_STATES) -> np.ndarray:
+    """Up to ``n_per_region`` states reading each code of ``rmap``, by rejection from
+    :func:`sample_states` (seeded), grouped in codes order (docs/models.md §1). A code too
+    rare to fill in ``max_draws`` states keeps the states found."""
+    rng = np.random.default_rng(seed)
+    want = rmap.n_regions
+    found: list[list[np.ndarray]] = [[] for _ in range(want)]
+    have = np.zeros(want, np.int64)
+    drawn = 0
+    while drawn < max_draws and have.min(initial=n_per_region) < n_per_region:
+        st = sample_states(scn, CENSUS_STATES // 4, rng)
+        drawn += len(st)
+        idx = rmap.index_of(sensed_codes(st, scn, rmap.sensors))
+        for k in np.flatnonzero(have < n_per_region):
+            rows = st[idx == k][: n_per_region - have[k]]
+            if len(rows):
+                found[k].append(rows)
+                have[k] += len(rows)
+    parts = [np.concatenate(f) for f in found if f]
+    return np.concatenate(parts) if parts else np.zeros((0, scn.cell_model.dim))
 
 
 # ----------------------------------------------------------------------------------------

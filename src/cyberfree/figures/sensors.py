@@ -137,8 +137,12 @@ def plot_regions(scn: Scenario, rmap: RegionMap, ax=None, *,
         colors = [_REGION_PALETTE[k % len(_REGION_PALETTE)] for k in range(rmap.n_regions)]
     else:
         colors = [MODE_COLORS.get(int(table.get(int(c), 0)), "#7f7f7f") for c in rmap.codes]
-    ax.add_collection(PolyCollection([np.asarray(p) for p in rmap.polygons], facecolors=colors,
-                                     edgecolors="k", linewidths=0.6))
+    if rmap.polygons:
+        ax.add_collection(PolyCollection([np.asarray(p) for p in rmap.polygons],
+                                         facecolors=colors, edgecolors="k", linewidths=0.6))
+    else:  # readings that depend on more than the position: no map of D, labels at means
+        ax.text(0.5, 0.01, "regions depend on the whole state: labels at their mean position",
+                transform=ax.transAxes, ha="center", va="bottom", fontsize=6)
     if labels:
         names = scn.cell_model.mode_names(scn)
         fs = 7 if rmap.n_regions <= 12 else 5

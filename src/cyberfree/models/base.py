@@ -60,6 +60,11 @@ class CellModel(ABC):
     step: ClassVar[Callable[..., None]]
     #: the compiled Jacobian ∂step/∂s, ``jacobian(s, row, par, out)``, or None
     jacobian: ClassVar[Callable[..., None] | None] = None
+    #: the compiled reading of every source, ``reading(s, par, src, eps2, out)`` writing
+    #: one value per source where lower reads stronger (a comparator (i, j) reads 1 when
+    #: source i's is lower), or None: ``max(r², ε²)`` at the position (the concentration
+    #: 1/r² of docs/method.md §7.1, compared without a division)
+    reading: ClassVar[Callable[..., None] | None] = None
     #: a mode row may be any attraction point (sensing first, continuous MPC)
     continuous_actuation: ClassVar[bool] = False
     #: noise keys of the ``[noise]`` table the model reads, besides ``sensor`` and ``fail``
@@ -96,6 +101,11 @@ class CellModel(ABC):
     def actuator_labels(self, scn: Scenario) -> tuple[str, ...]:
         """The physical actuators' names, 1-based in ``noise.fail`` and the design space."""
         return self.actuator_names
+
+    def senses_position_only(self) -> bool:
+        """True when a reading depends on the position alone: regions are then exact
+        polygons of D (docs/method.md §7.2); otherwise they are found from sampled states."""
+        return type(self).reading is None
 
     def n_modes(self, scn: Scenario) -> int:
         return len(self.mode_rows(scn))

@@ -34,8 +34,14 @@ def _no_jacobian(s, row, par, out):  # pragma: no cover - never called: guarded 
     out[:, :] = 0.0
 
 
+@njit(cache=True)
+def _no_reading(s, par, src, eps2, out):  # pragma: no cover - never called: guarded by a flag
+    out[:] = 0.0
+
+
 def _binding(key: str) -> tuple:
-    """The (step, jacobian, has_jacobian) a generated copy binds (registered just before)."""
+    """The (step, jacobian, has_jacobian, reading, has_reading) a generated copy binds
+    (registered just before)."""
     return _BOUND[key]
 
 
@@ -66,16 +72,20 @@ def kernels_for(cls: type[CellModel]) -> ModuleType:
     step = cls.step
     jac = cls.jacobian
     template = Path(generic.__file__).read_text(encoding="utf-8")
+    reading = cls.reading
     blob = "\n".join([template, cls.__module__, cls.__qualname__, _source_of(step),
-                      _source_of(jac) if jac is not None else "-"])
+                      _source_of(jac) if jac is not None else "-",
+                      _source_of(reading) if reading is not None else "-"])
     digest = hashlib.sha256(blob.encode()).hexdigest()[:16]
     safe = re.sub(r"[^A-Za-z0-9_]", "_", cls.kind)
     key = f"{safe}_{digest}"
-    _BOUND[key] = (step, jac if jac is not None else _no_jacobian, jac is not None)
+    _BOUND[key] = (step, jac if jac is not None else _no_jacobian, jac is not None,
+                   reading if reading is not None else _no_reading, reading is not None)
     text = _BINDING.sub(
         "# --- model binding: " + f"{cls.__module__}:{cls.__qualname__} ---\n"
         "from cyberfree.models.compile import _binding\n"
-        f"model_step, model_jacobian, model_has_jacobian = _binding({key!r})\n", template)
+        f"(model_step, model_jacobian, model_has_jacobian, model_reading,\n"
+        f" model_has_reading) = _binding({key!r})\n", template)
     root = _cache_root()
     root.mkdir(parents=True, exist_ok=True)
     path = root / f"cell_{key}.py"

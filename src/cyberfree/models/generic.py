@@ -1,7 +1,7 @@
 """Compiled rollouts of any cell model (docs/models.md §2): the template of generated kernels.
 
 Every function here calls the model's compiled functions through three module globals,
-``model_step``, ``model_jacobian`` and ``model_has_jacobian``. This file binds them to the
+``model_step``, ``model_jacobian``, ``model_reading`` and their flags. This file binds them to the
 paper's point cell; :func:`cyberfree.models.compile.kernels_for` writes a copy of it whose
 binding line imports another model's functions, so numba inlines that model's step into
 these loops and caches the result on disk like any other kernel.
@@ -40,10 +40,12 @@ from cyberfree.noise_kernels import PAIRS_PER_STEP, _log, lane_key, normal_pair,
 
 # isort: split
 # --- model binding (a generated copy replaces the lines up to its end) ---
+from cyberfree.models.compile import _no_reading as model_reading
 from cyberfree.models.point import point_jacobian as model_jacobian
 from cyberfree.models.point import point_step as model_step
 
 model_has_jacobian = True
+model_has_reading = False
 # --- end of model binding ---
 
 #: most normal draws a model's step may read per step
@@ -85,12 +87,18 @@ def _draws(key, k, stride, z):
 
 
 @njit(cache=True, inline="always")
-def _readings(x, y, src, eps2, key, k, stride, s, out):
-    """Every source's reading at (x, y): ``max(r², ε²)``, or with receptor noise s > 0
-    ``log max(r², ε²) − s·ξ_u`` (a comparator reads 1 where its first reading is lower)."""
+def _readings(st, par, src, eps2, key, k, stride, s, out):
+    """Every source's reading at state ``st``: ``max(r², ε²)`` at the position, or the
+    model's own reading (lower reads stronger); with receptor noise s > 0 its log minus
+    ``s·ξ_u`` (a comparator reads 1 where its first reading is lower)."""
     nsrc = src.shape[0]
-    for u in range(nsrc):
-        out[u] = max((x - src[u, 0]) ** 2 + (y - src[u, 1]) ** 2, eps2)
+    if model_has_reading:
+        model_reading(st, par, src, eps2, out)
+    else:
+        x = st[0]
+        y = st[1]
+        for u in range(nsrc):
+            out[u] = max((x - src[u, 0]) ** 2 + (y - src[u, 1]) ** 2, eps2)
     if s > 0.0:
         base = np.uint64(k * stride)
         for u in range(nsrc):
@@ -216,7 +224,7 @@ def rollout(starts, nidx, nseed, npar, stride, ipar, fpar, par, raster, rbox, se
                     y = S[lane, 1]
                     code = 0
                     if reads:
-                        _readings(x, y, src, eps2, keys[lane], k, stride, sensor, ld)
+                        _readings(S[lane], par, src, eps2, keys[lane], k, stride, sensor, ld)
                     if base_kind == BASE_REGION:
                         code = _code(ld, sens)
                         if do_codes:
@@ -252,8 +260,7 @@ def rollout(starts, nidx, nseed, npar, stride, ipar, fpar, par, raster, rbox, se
                 i = i0 + lane
                 if do_codes and base_kind == BASE_REGION:
                     # the code at the final state, read as the step after the last would
-                    _readings(S[lane, 0], S[lane, 1], src, eps2, keys[lane], steps, stride,
-                              sensor, ld)
+                    _readings(S[lane], par, src, eps2, keys[lane], steps, stride, sensor, ld)
                     codes[i, steps] = _code(ld, sens)
                 for q in range(d):
                     final[i, q] = S[lane, q]
@@ -306,7 +313,7 @@ def _mig(s0, ipar, fpar, par, raster, rbox, sens, table, src, rows, modes, goal,
         if nominal_fixed >= 0:
             a = nominal_fixed
         elif ipar[I_BASE] == BASE_REGION:
-            _readings(x, y, src, eps2, np.uint64(0), k, 1, 0.0, ld)
+            _readings(xs[k], par, src, eps2, np.uint64(0), k, 1, 0.0, ld)
             a = table[_code(ld, sens)]
         else:
             fx = min(max((x - rbox[0]) * rbox[2], 0.0), nx - 1.0)
@@ -358,4 +365,17 @@ def mig_batch(states, ipar, fpar, par, raster, rbox, sens, table, src, rows, mod
     for i in prange(n):
         _mig(states[i], ipar, fpar, par, raster, rbox, sens, table, src, rows, modes, goal,
              Q, P1, nominal_fixed, out[i])
+    return out
+
+
+@njit(cache=True, parallel=True)
+def state_codes(states, par, src, eps2, sens):
+    """Region code of every state (n, d) under comparators ``sens``, noiseless readings."""
+    n = states.shape[0]
+    out = np.empty(n, np.int64)
+    for c in prange(N_CHUNKS):
+        ld = np.empty(2 * ((src.shape[0] + 1) // 2))
+        for i in range((c * n) // N_CHUNKS, ((c + 1) * n) // N_CHUNKS):
+            _readings(states[i], par, src, eps2, np.uint64(0), 0, 1, 0.0, ld)
+            out[i] = _code(ld, sens)
     return out

@@ -8,6 +8,12 @@ translational diffusion D_t (``noise.diffusion``) and the rotational diffusion D
 (``noise.rotation``), by Euler-Maruyama:
 ``x ← x + dt·v0·u·cos θ + √(2 D_t dt)·ξx``, ``y`` alike with sin θ,
 ``θ ← θ + dt·ω0·w + √(2 D_r dt)·ξθ``. Cost on position only.
+
+Its receptors sit on the cap, the front half: source u reads its concentration times
+``1 + κ cos φ_u``, φ_u the angle between the heading and the direction to the source, so a
+comparator (i, j) tells which source is stronger *ahead*. A heading-blind cell (κ = 0, the
+paper's comparators) cannot steer: its displacement is uncorrelated with the goal's
+direction, and no design of it beats σ0 (docs/models.md §3).
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ if TYPE_CHECKING:
 
 __all__ = ["JanusSwimmer", "JanusParams"]
 
-J_DT, J_V0, J_OMEGA0, J_SIGMA_T, J_SIGMA_R = range(5)
+J_DT, J_V0, J_OMEGA0, J_SIGMA_T, J_SIGMA_R, J_CAP = range(6)
 
 
 @njit(cache=True, inline="always")
@@ -53,14 +59,35 @@ def janus_jacobian(s, row, par, out):
     out[1, 2] = speed * math.cos(s[2])
 
 
+@njit(cache=True, inline="always")
+def janus_reading(s, par, src, eps2, out):
+    """The cap's reading of every source: concentration 1/max(r², ε²) weighted by
+    ``1 + κ·cos φ`` (φ between the heading and the source), as ``max(r², ε²)/(1 + κ cos φ)``
+    (lower reads stronger)."""
+    x = s[0]
+    y = s[1]
+    c = math.cos(s[2])
+    sn = math.sin(s[2])
+    kappa = par[J_CAP]
+    for u in range(src.shape[0]):
+        dx = src[u, 0] - x
+        dy = src[u, 1] - y
+        r2 = dx * dx + dy * dy
+        cos_phi = (dx * c + dy * sn) / math.sqrt(r2) if r2 > 0.0 else 0.0
+        out[u] = max(r2, eps2) / (1.0 + kappa * cos_phi)
+
+
 Speed = Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)]
 
 
 class JanusParams(ModelParams):
-    """v0: propulsion speed (the paper cell's vmax); omega0: turn rate of the torque (rad/s)."""
+    """v0: propulsion speed (the paper cell's vmax); omega0: turn rate of the torque (rad/s);
+    anisotropy: κ of the receptor cap, which reads a source's concentration times
+    ``1 + κ cos φ`` (0: receptors all round, the paper's position-only comparators)."""
 
     v0: Speed = 0.4
     omega0: Speed = math.pi / 2
+    anisotropy: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.9
 
 
 class JanusSwimmer(CellModel):
@@ -73,6 +100,7 @@ class JanusSwimmer(CellModel):
     Params = JanusParams
     step = janus_step
     jacobian = janus_jacobian
+    reading = janus_reading
     noise_keys = ("diffusion", "rotation")
 
     def mode_rows(self, scn: Scenario) -> np.ndarray:
@@ -87,7 +115,10 @@ class JanusSwimmer(CellModel):
     def step_parameters(self, scn: Scenario, noise: NoiseModel) -> np.ndarray:
         p = self.params
         return np.array([scn.dt, p.v0, p.omega0, math.sqrt(2.0 * noise.diffusion * scn.dt),
-                         math.sqrt(2.0 * noise.rotation * scn.dt)])
+                         math.sqrt(2.0 * noise.rotation * scn.dt), p.anisotropy])
+
+    def senses_position_only(self) -> bool:
+        return self.params.anisotropy == 0.0
 
     def sample_rest(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """Headings uniform on [0, 2π)."""

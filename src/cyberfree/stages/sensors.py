@@ -28,8 +28,9 @@ from ..sensors import (
     distinct_comparators,
     equivalence_classes,
     parse_sensors,
-    region_codes,
     region_map,
+    sensed_codes,
+    sensed_regions,
 )
 from ..simulate import initial_conditions, rollout
 from ..synthesis.projection import ProjectionResult, project
@@ -101,7 +102,7 @@ def closed_loop_recheck(scn: Scenario, sensors: tuple[Comparator, ...], logic,
     res = rollout(scn, logic_policy(sensors, logic), starts, record=True)
     equal = bool(np.array_equal(res.cost, evaluation.costs)
                  and np.array_equal(res.states, evaluation.states))
-    codes = region_codes(res.positions, scn, sensors)
+    codes = sensed_codes(res.states, scn, sensors)
     off = ~np.isin(codes, np.asarray(care_codes))
     return {"equal": equal, "n": int(evaluation.n), "seed": int(evaluation.seed),
             "max_cost_difference": float(np.max(np.abs(res.cost - evaluation.costs))),
@@ -252,7 +253,7 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
     if iterate:
         ev_it = ev if design_table == "iterated" else evaluate(
             scn, res.policy, name=f"{name} (iterated)", reference=ref)
-    rmap = region_map(scn, sensors)
+    rmap = sensed_regions(scn, sensors)
     codes = np.asarray(rmap.codes, dtype=np.int64)
     logic = design_from_policy([s.name for s in sensors], codes,
                                {int(c): int(table[int(c)]) for c in codes},

@@ -27,7 +27,15 @@ import numpy as np
 
 from ..policies import Policy, RegionPolicy
 from ..scenario import Scenario
-from ..sensors import Comparator, parse_sensors, region_codes, region_map, sample_in_regions
+from ..sensors import (
+    Comparator,
+    parse_sensors,
+    region_map,
+    sample_in_regions,
+    sample_in_sensed,
+    sensed_codes,
+    sensed_regions,
+)
 from ..simulate import RolloutResult, rollout
 
 __all__ = ["ProjectionResult", "project", "candidate_modes", "stratified_starts",
@@ -143,6 +151,8 @@ def stratified_starts(scn: Scenario, sensors: Sequence[Comparator], n_per_region
     Exact uniform sampling in each convex cell of the clipped arrangement (the outcome of
     per-region rejection sampling, without rejections). Returns states (R·N, d).
     """
+    if not scn.cell_model.senses_position_only():
+        return sample_in_sensed(scn, sensed_regions(scn, sensors), n_per_region, seed)
     xy, _ = sample_in_regions(region_map(scn, sensors), n_per_region, seed)
     return with_rest(scn, xy, seed)
 
@@ -202,7 +212,7 @@ def projection_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparato
     codes = np.asarray(codes, dtype=np.int64)
     modes_arr = np.asarray(modes, dtype=np.int64)
     n, n_modes = len(starts), len(modes_arr)
-    start_codes = region_codes(starts[:, :2], scn, sensors)
+    start_codes = sensed_codes(starts, scn, sensors)
     region = np.searchsorted(codes, start_codes)
     region_c = np.minimum(region, max(len(codes) - 1, 0))
     known = (len(codes) > 0) & (codes[region_c] == start_codes)
@@ -250,7 +260,7 @@ def project(scn: Scenario, reference: Policy, sensors: str | Sequence[str | Comp
     seed = scn.seeds.projection if seed is None else int(seed)
     if n_per_region <= 0:
         raise ValueError(f"n_per_region must be a positive count; got {n_per_region}")
-    codes = np.asarray(region_map(scn, sens).codes, dtype=np.int64)
+    codes = np.asarray(sensed_regions(scn, sens).codes, dtype=np.int64)
     if starts is None:
         s = stratified_starts(scn, sens, n_per_region, seed)
     else:
@@ -263,7 +273,7 @@ def project(scn: Scenario, reference: Policy, sensors: str | Sequence[str | Comp
         if s.shape[1] == 2:
             s = with_rest(scn, s, seed)
         # a start outside D (or on a boundary) may read a code that is not a region of D
-        extra = np.setdiff1d(region_codes(s[:, :2], scn, sens), codes)
+        extra = np.setdiff1d(sensed_codes(s, scn, sens), codes)
         codes = np.union1d(codes, extra).astype(np.int64)
 
     tables: list[dict[int, int]] = []

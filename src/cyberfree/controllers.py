@@ -9,6 +9,7 @@ from typing import Literal
 import numpy as np
 
 from . import kernels as K
+from .models.base import ModelError
 from .models.point import PointCell
 from .policies import FixedMode, Plan, Policy, mode_actuators
 from .scenario import Scenario
@@ -30,7 +31,7 @@ class MPC(Policy):
 
     def plan(self, scn: Scenario) -> Plan:
         if self.rule == "mig" and not isinstance(scn.cell_model, PointCell):
-            raise ValueError(f"MPC rule 'mig' (SAC-style) is the point cell's; use the "
+            raise ModelError(f"MPC rule 'mig' (SAC-style) is the point cell's; use the "
                              f"exhaustive MPC() with the {scn.cell_model.kind} cell")
         acts = mode_actuators(scn)
         base = K.BASE_MPC if self.rule == "exhaustive" else K.BASE_MPC_MIG
@@ -60,7 +61,7 @@ class ContinuousMPC(Policy):
 
     def plan(self, scn: Scenario) -> Plan:
         if not scn.cell_model.continuous_actuation:
-            raise ValueError(f"ContinuousMPC: continuous actuation (a source anywhere) is the "
+            raise ModelError(f"ContinuousMPC: continuous actuation (a source anywhere) is the "
                              f"point cell's; the {scn.cell_model.kind} cell acts through its "
                              "modes (use MPC())")
         acts = lattice_actuators(scn, self.spacing)
@@ -137,10 +138,10 @@ def _mig_method(cell, method: str) -> str:
     if method == "auto":
         return "adjoint" if point else ("jacobian" if cell.jacobian is not None else "cost")
     if method == "adjoint" and not point:
-        raise ValueError(f"method 'adjoint' is the point cell's exact adjoint; the "
+        raise ModelError(f"method 'adjoint' is the point cell's exact adjoint; the "
                          f"{cell.kind} cell takes 'jacobian' or 'cost'")
     if method == "jacobian" and cell.jacobian is None:
-        raise ValueError(f"method 'jacobian' needs a model jacobian; the {cell.kind} cell "
+        raise ModelError(f"method 'jacobian' needs a model jacobian; the {cell.kind} cell "
                          "has none (use 'cost')")
     return method
 

@@ -302,6 +302,12 @@ def continuous_region_policy(
     no location moves more than ``tol`` or after ``max_sweeps``. Every candidate batch is
     one compiled, parallel call (:func:`region_location_costs`); deterministic.
     """
+    if not scn.cell_model.continuous_actuation:
+        from ..models.base import ModelError
+
+        raise ModelError(f"sensing first designs a continuous actuation (a source anywhere "
+                         f"per region), the point cell's; the {scn.cell_model.kind} cell acts "
+                         "through its modes (use design project-sensors or explore)")
     sensors = tuple(distinct_comparators(scn) if sensors is None else sensors)
     if not sensors:
         raise ValueError("sensing first needs at least one sensor")

@@ -14,14 +14,15 @@ from cyberfree import paper_scenario
 from cyberfree.cli import main
 from cyberfree.explore import explore
 from cyberfree.explore.export import export_stored
+from cyberfree.explore.page import regions_picture
 from cyberfree.explore.score import SweepInputs, score_chunk
-from cyberfree.explore.space import design_space, parse_design
+from cyberfree.explore.space import design_space, parse_design, sensor_classes
 from cyberfree.explore.store import ROW_FIELDS
 from cyberfree.metrics import evaluate, ideal_reference
 from cyberfree.noise import with_noise
 from cyberfree.policies import FixedMode, RasterPolicy, RegionPolicy
 from cyberfree.scenario import load_scenario
-from cyberfree.sensors import SensorError
+from cyberfree.sensors import SensorError, distinct_comparators, parse_sensors, sensed_regions
 from cyberfree.synthesis.projection import project
 
 SMALL = {"montecarlo": {"n_eval": 200, "n_projection": 30}}
@@ -45,13 +46,26 @@ def test_the_janus_space_is_its_actuator_subsets_and_the_modes_they_make(janus):
     assert space.actuator_masks() == [1, 2, 3]
     # {propulsion}: σ0 and run; {torque}: σ0 only (a cell that can only turn); both: all
     assert [space.modes_of(m) for m in (1, 2, 3)] == [(0, 1), (0,), (0, 1, 2, 3)]
-    assert space.size == 1023 * 3
+    assert space.size == (2 ** 15 - 1) * 3  # the cap's 15 comparators all read differently
     assert design_space(janus, max_actuators=1).actuator_masks() == [1, 2]
+
+
+def test_sensor_classes_follow_what_the_cell_reads(janus):
+    """The cap reads which source is stronger ahead: comparators on one bisector (1/2 and
+    3/4) split the states differently. Heading-blind (κ = 0) it senses its position alone,
+    and the classes are the paper's bisector lines."""
+    assert all(len(c) == 1 for c in sensor_classes(janus)) and len(sensor_classes(janus)) == 15
+    assert design_space(janus, sensors="1/2,3/4").sensor_names == ("1/2", "3/4")
+    blind = janus.with_changes(model={"kind": "janus", "anisotropy": 0.0})
+    assert design_space(blind).sensors == distinct_comparators(blind)
+    assert design_space(blind).size == 1023 * 3
+    with pytest.raises(SensorError, match="same way"):
+        design_space(blind, sensors="1/2,3/4")
 
 
 def test_the_paper_space_is_unchanged():
     space = design_space(paper_scenario())
-    assert space.size == 64_449
+    assert space.size == 64_449 and space.sensors == distinct_comparators(paper_scenario())
     assert all(space.modes_of(m) == (0, *space.actuators_of(m)) for m in space.actuator_masks())
 
 
@@ -149,6 +163,18 @@ def test_a_janus_sweep_its_page_and_export(tmp_path, janus, reference):
     built = export_stored(out, label, tmp_path / "hw")
     stored = json.loads(next(r for r in _rows(out) if r[0] == label)[1])
     assert built["table"] == stored
+
+
+def test_regions_of_a_cap_design_are_its_read_codes(janus):
+    """No map of D for a cell whose regions depend on its heading: every read code with
+    its mode's name; the paper's cell keeps its map."""
+    sensors = parse_sensors("1/2,1/5", janus)
+    codes = [int(c) for c in sensed_regions(janus, sensors).codes]
+    text = regions_picture(janus, sensors, {c: k % 4 for k, c in enumerate(codes)})
+    assert "<svg" not in text and all(f"<td>{c}</td>" in text for c in codes)
+    assert all(name in text for name in ("σ0", "run", "left", "right")[:len(codes)])
+    paper = paper_scenario()
+    assert regions_picture(paper, parse_sensors("1/2", paper), {0: 1}).startswith("<svg")
 
 
 def _rows(out):

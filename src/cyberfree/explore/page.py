@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from ..scenario import Scenario
-from ..sensors import region_map
+from ..sensors import region_map, sensed_regions
 from .front import OBJECTIVES, Front
 from .space import DesignSpace
 
-__all__ = ["write_page", "regions_svg"]
+__all__ = ["write_page", "regions_svg", "regions_picture"]
 
 _MODE_COLORS = {0: "#d9d9d9", 1: "#1f77b4", 2: "#ff7f0e", 3: "#2ca02c", 4: "#d62728",
                 5: "#9467bd", 6: "#8c564b", 7: "#e377c2", 8: "#17becf", 9: "#bcbd22"}
@@ -29,6 +29,23 @@ _MODE_COLORS = {0: "#d9d9d9", 1: "#1f77b4", 2: "#ff7f0e", 3: "#2ca02c", 4: "#d62
 
 def _colour(mode: int) -> str:
     return _MODE_COLORS.get(mode, "#444444")
+
+
+def regions_picture(scn: Scenario, sensors, table: Mapping[int, int]) -> str:
+    """A design's regions as HTML: the map of D (:func:`regions_svg`) for a cell that senses
+    its position alone; for another cell (whose regions depend on more than its position,
+    so have no map) each read code with its mode and its share of the sampled states."""
+    if scn.cell_model.senses_position_only():
+        return regions_svg(scn, sensors, table)
+    rmap = sensed_regions(scn, sensors)
+    names = scn.cell_model.mode_names(scn)
+    share = np.asarray(rmap.areas) / float(np.sum(rmap.areas))
+    rows = "".join(
+        f'<tr><td>{int(c)}</td><td style="background:{_colour(int(table.get(int(c), 0)))}">'
+        f'{html.escape(names[int(table.get(int(c), 0))])}</td><td>{s:.1%}</td></tr>'
+        for c, s in zip(rmap.codes, share, strict=True))
+    return ('<div style="max-height:220px;overflow-y:auto"><table style="font-size:11px">'
+            '<tr><th>code</th><th>mode</th><th>states</th></tr>' + rows + '</table></div>')
 
 
 def regions_svg(scn: Scenario, sensors, table: Mapping[int, int], width: int = 200) -> str:
@@ -122,7 +139,7 @@ def write_page(path: Path, scn: Scenario, space: DesignSpace, cols: Mapping[str,
         s_mask, _ = space.split_id(i)
         key = f"{s_mask}:{json.dumps(rec['table'], sort_keys=True)}"
         if key not in pictures:
-            pictures[key] = regions_svg(scn, space.sensors_of(s_mask), rec["table"])
+            pictures[key] = regions_picture(scn, space.sensors_of(s_mask), rec["table"])
         group = group_of[lab]
         details[lab] = {"picture": key, "logic": _logic_html(store_dir, rec["hardware"]),
                         "hardware": rec["hardware"] or "not built", "gates": rec["gates"],

@@ -23,7 +23,7 @@ from ..metrics import Reference, kl_divergence, transition_entropy
 from ..models.point import PointCell
 from ..policies import RasterPolicy, RegionPolicy, mode_actuators
 from ..scenario import Scenario
-from ..sensors import Comparator, region_codes, region_map, sensor_pairs
+from ..sensors import Comparator, sensed_codes, sensed_regions, sensor_pairs
 from ..simulate import initial_conditions
 from ..synthesis.projection import candidate_modes, projection_costs, stratified_starts
 from .space import DesignSpace
@@ -111,7 +111,7 @@ def project_sensor_set(inputs: SweepInputs, sensors: Sequence[Comparator]
     modes = candidate_modes(scn, inputs.space.library_modes())
     # the one-pass projection of project(): the same stratified starts and candidate costs
     starts = stratified_starts(scn, sensors, scn.montecarlo.n_projection, scn.seeds.projection)
-    codes = np.asarray(region_map(scn, sensors).codes, dtype=np.int64)
+    codes = np.asarray(sensed_regions(scn, sensors).codes, dtype=np.int64)
     cost, _ = projection_costs(scn, inputs.reference, sensors, modes, starts, codes)
     vectors, which = _tables_of(cost, modes, inputs.space)
     return codes, vectors, which
@@ -158,7 +158,8 @@ def _model_run(scn: Scenario, sensors: tuple[Comparator, ...], table: dict[int, 
     :func:`cyberfree.metrics.evaluate` runs it (the same kernel, starts and noise), with
     the region code of every state recorded by the kernel instead of whole trajectories.
     With receptor noise the policy reads noisy codes, and the FSM's transitions are those
-    of the regions visited: then the trajectories are recorded and their codes taken."""
+    of the regions visited: then the trajectories are recorded and their states' noiseless
+    codes taken."""
     from .. import kernels as K
     from ..noise import noise_of
     from ..simulate import _model_rollout, kernel_args
@@ -176,7 +177,7 @@ def _model_run(scn: Scenario, sensors: tuple[Comparator, ...], table: dict[int, 
         np.ascontiguousarray(plan.acts), np.full(n, -1, np.int32), hbox, hist, traj, traj_act,
         0, None, codes=codes)
     if noisy_codes:
-        codes = region_codes(traj[..., :2], scn, sensors)
+        codes = sensed_codes(traj, scn, sensors)
     return transition_entropy(codes).nats, cost, final, hist.sum(axis=0)
 
 

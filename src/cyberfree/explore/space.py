@@ -1,7 +1,9 @@
 """Which designs exist: subsets of a sensor library × subsets of an actuator library.
 
 A design is a non-empty subset of the scenario's distinct comparators (one per
-equivalence class, in library order) and a non-empty subset of its cell model's physical
+equivalence class, in library order: for a cell that senses its position alone the exact
+classes of the bisector lines, for another cell the classes its readings make over the
+sampled census states) and a non-empty subset of its cell model's physical
 actuators (1-based, ``cell_model.actuator_labels``). Its modes are σ0 and every mode whose
 actuators (``cell_model.mode_uses``) are all in the subset: for the paper's cell mode i
 uses actuator i, for the Janus swimmer ``run`` needs propulsion and ``left``/``right``
@@ -15,10 +17,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from ..scenario import Scenario
-from ..sensors import Comparator, SensorError, distinct_comparators, equivalence_classes
+import numpy as np
 
-__all__ = ["DesignSpace", "design_space", "parse_design"]
+from ..scenario import Scenario
+from ..sensors import Comparator, SensorError, equivalence_classes
+
+__all__ = ["DesignSpace", "design_space", "parse_design", "sensor_classes"]
 
 
 def _popcount(mask: int) -> int:
@@ -94,18 +98,48 @@ class DesignSpace:
                 "max_sensors": self.max_sensors, "max_actuators": self.max_actuators}
 
 
+def sensor_classes(scn: Scenario) -> tuple[tuple[Comparator, ...], ...]:
+    """The library's comparators grouped by the split they make, up to complement, sorted
+    and ordered by first member as :func:`~cyberfree.sensors.equivalence_classes` orders
+    them. A cell that senses its position alone: exactly those classes (bisector lines).
+    Another cell (the Janus cap reads which source is stronger ahead, so comparators on one
+    bisector differ): comparators that read alike, or complementary, on every census state
+    (:data:`~cyberfree.sensors.CENSUS_STATES` of seed ``CENSUS_SEED``, the states its
+    regions are found from); constant ones form one class."""
+    from ..sensors import (
+        CENSUS_SEED,
+        CENSUS_STATES,
+        comparator_library,
+        sample_states,
+        sensed_codes,
+    )
+
+    if scn.cell_model.senses_position_only():
+        return equivalence_classes(scn)
+    lib = comparator_library(scn)
+    states = sample_states(scn, CENSUS_STATES, np.random.default_rng(CENSUS_SEED))
+    groups: dict[bytes, list[Comparator]] = {}
+    for c in lib:
+        bits = sensed_codes(states, scn, [c]).astype(np.uint8)
+        if bits[0]:
+            bits ^= 1  # a complement splits the same way
+        groups.setdefault(bits.tobytes(), []).append(c)
+    return tuple(sorted((tuple(sorted(g)) for g in groups.values()), key=lambda g: g[0]))
+
+
 def _sensor_library(scn: Scenario, spec: str | Sequence[str] | None) -> tuple[Comparator, ...]:
     from ..sensors import parse_sensors
 
+    classes = sensor_classes(scn)
     if spec is None:
-        return distinct_comparators(scn)
+        return tuple(c[0] for c in classes)
     try:
         chosen = parse_sensors(spec if isinstance(spec, str) else list(spec), scn)
     except SensorError as err:
         raise SensorError(f"--sensors: {err}") from None
     if not chosen:
         raise SensorError("--sensors: the sensor library is empty; give at least one comparator")
-    cls_of = {c: k for k, cls in enumerate(equivalence_classes(scn)) for c in cls}
+    cls_of = {c: k for k, cls in enumerate(classes) for c in cls}
     seen: dict[int, Comparator] = {}
     for c in chosen:
         k = cls_of[c]

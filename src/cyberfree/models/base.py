@@ -3,8 +3,9 @@
 A model declares its state (the first two coordinates are the position that regions,
 rasters and the KL histogram read), its physical actuators and the modes they make (row 0
 is σ0, nothing on), a step function compiled with numba, its parameters with validation,
-and optionally the Jacobian of its step. Kernels are generated for the model
-(:mod:`cyberfree.models.kernels`), so its step runs inside the compiled lockstep loop.
+and optionally the Jacobian of its step and its own sensor reading. Kernels are generated
+for the model (:mod:`cyberfree.models.compile`, from the template
+:mod:`cyberfree.models.generic`), so its step runs inside the compiled lockstep loop.
 """
 
 from __future__ import annotations

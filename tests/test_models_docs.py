@@ -37,7 +37,7 @@ def doc_files() -> dict[str, str]:
 
 
 def doc_commands() -> list[list[str]]:
-    """The ``cyberfree`` lines of the page's shell block of §5."""
+    """The ``cyberfree`` lines of the page's shell block of docs/models.md §5."""
     section = DOC.read_text(encoding="utf-8").split("## 5.", 1)[1]
     block = re.search(r"```sh\n(.*?)```", section, re.S).group(1)
     return [shlex.split(line) for line in block.splitlines() if line.startswith("cyberfree ")]

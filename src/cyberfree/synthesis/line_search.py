@@ -25,6 +25,7 @@ import numpy as np
 
 from ..controllers import mode_insertion_gradient
 from ..metrics import Evaluation, Reference, cache_dir, evaluate, ideal_reference
+from ..models.point import PointCell
 from ..policies import Policy, RasterPolicy
 from ..scenario import Scenario
 from ..simulate import initial_conditions, rollout
@@ -315,8 +316,9 @@ def actuation_first(
               "gamma0": gamma0, "growth": growth, "gamma_max": gamma_max,
               "max_iter": max_iter, "n_line_search": scn.montecarlo.n_line_search,
               "seed_line_search": scn.seeds.line_search, "n_eval": reference.n,
-              "seed_eval": reference.seed, "reference": reference.controller,
-              "n_rest": len(rest)}
+              "seed_eval": reference.seed, "reference": reference.controller}
+    if not isinstance(scn.cell_model, PointCell):  # the paper's cell: at rest, as the paper
+        params["n_rest"] = len(rest)
 
     J = objective(policy)
     d = mig_of(policy)

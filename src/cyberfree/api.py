@@ -37,10 +37,12 @@ def simulate_one(scn: Scenario, start: np.ndarray, *, mode: int | None = None,
     res = rollout(scn, policy, np.asarray(start, dtype=float)[None, :], steps=steps, record=True)
     states = res.states[0]
     names = scn.cell_model.state_names
-    rest = "velocities" if names == ("x", "y", "vx", "vy") else "rest"
-    return {"positions": states[:, :2].tolist(), rest: states[:, 2:].tolist(),
-            "state_names": list(names), "modes": res.actuators[0].astype(int).tolist(),
-            "cost": float(res.cost[0])}
+    out = {"positions": states[:, :2].tolist()}
+    if names == ("x", "y", "vx", "vy"):  # the paper's cell: the keys it always had
+        out["velocities"] = states[:, 2:].tolist()
+    else:
+        out.update(rest=states[:, 2:].tolist(), state_names=list(names))
+    return {**out, "modes": res.actuators[0].astype(int).tolist(), "cost": float(res.cost[0])}
 
 
 def evaluate_controller(scn: Scenario, controller: str, *, n: int | None = None,

@@ -77,7 +77,7 @@ def simulate(start, mode, controller, steps, as_json, scenario) -> None:
     if as_json:
         dump(traj)
         return
-    names = traj["state_names"]
+    names = traj.get("state_names", ["x", "y", "vx", "vy"])
     click.echo(f"{'step':>5} {'x':>9} {'y':>9} " + " ".join(f"{n:>8}" for n in names[2:])
                + " mode")
     modes = traj["modes"] + [None]

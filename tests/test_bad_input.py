@@ -123,7 +123,8 @@ def test_broken_scenarios_give_only_one_line_errors(changes):
             return
     # accepted: everything derived from it works
     facts = cf.scenario_facts(scn)
-    assert facts.design_space == (2 ** len(facts.distinct) - 1) * (2 ** len(facts.sources) - 1)
+    assert facts.design_space == (2 ** len(facts.distinct) - 1) * (2 ** len(facts.actuators) - 1)
+    assert facts.model == "point" and len(facts.actuators) == len(facts.sources)
     assert facts.steps >= 1 and facts.evaluation_bytes > 0
 
 

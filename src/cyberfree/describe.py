@@ -14,9 +14,9 @@ from .sensors import (
     NAMED_DESIGNS,
     SensorError,
     comparator_library,
-    count_regions,
     equivalence_classes,
     parse_sensors,
+    sensed_regions,
 )
 
 __all__ = ["ScenarioFacts", "check_scenario", "design_space_size", "named_region_counts",
@@ -34,20 +34,23 @@ class ScenarioFacts:
     distinct: tuple[str, ...]  # first member of each equivalence class
     classes: tuple[tuple[str, ...], ...]  # comparators that split the workspace alike
     regions: dict[str, int | None]  # named design -> regions; None: needs absent sources
-    design_space: int  # (2^distinct - 1) sensor sets x (2^sources - 1) actuator sets
+    design_space: int  # (2^distinct - 1) sensor sets x (2^actuators - 1) actuator sets
     steps: int
     evaluation_bytes: int  # memory of one recorded evaluation run (montecarlo.n_eval)
+    model: str = "point"  # the cell model's kind (docs/models.md)
+    actuators: tuple[str, ...] = ()  # the cell's physical actuators (the paper's: sources)
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
 def named_region_counts(scn: Scenario) -> dict[str, int | None]:
-    """Exact region count of each named sensor design (None if its sources are absent)."""
+    """Region count of each named sensor design (None if its sources are absent): exact, or
+    the codes read over the census states for a cell that reads more than its position."""
     regions: dict[str, int | None] = {}
     for name in NAMED_DESIGNS:
         try:
-            regions[name] = count_regions(scn, parse_sensors(name, scn))
+            regions[name] = sensed_regions(scn, parse_sensors(name, scn)).n_regions
         except SensorError:  # a named design that this scenario's sources cannot form
             regions[name] = None
     return regions
@@ -76,7 +79,8 @@ def scenario_facts(scn: Scenario) -> ScenarioFacts:
         classes=tuple(tuple(c.name for c in cls) for cls in classes),
         regions=named_region_counts(scn),
         design_space=design_space_size(scn),
-        steps=scn.steps, evaluation_bytes=_evaluation_bytes(scn))
+        steps=scn.steps, evaluation_bytes=_evaluation_bytes(scn),
+        model=scn.cell_model.kind, actuators=tuple(scn.cell_model.actuator_labels(scn)))
 
 
 def check_scenario(name_or_path: str | Path) -> Scenario:

@@ -380,14 +380,39 @@ def equivalence_classes(scn: Scenario) -> tuple[tuple[Comparator, ...], ...]:
     D are equivalent iff the lines coincide. Comparators whose bisector misses the
     interior of D are constant on D; they all induce the trivial split and form one class
     together. Each class is sorted; classes are ordered by their first member.
+    A cell that reads more than its position (the Janus cap: comparators on one bisector
+    then differ) groups comparators that read alike, or complementary, on every census
+    state of :func:`sensed_regions` (docs/method.md §14).
     """
     lib = comparator_library(scn)
     if not lib:
         return ()
+    if not scn.cell_model.senses_position_only():
+        return _census_classes(scn, lib)
     label, _ = _line_groups(scn, lib)
     classes = [tuple(sorted(s for s, lab in zip(lib, label, strict=True) if lab == g))
                for g in np.unique(label)]
     return tuple(sorted(classes, key=lambda c: c[0]))
+
+
+_CENSUS_CLASSES: dict[str, tuple[tuple[Comparator, ...], ...]] = {}
+
+
+def _census_classes(scn: Scenario, lib: Sequence[Comparator]
+                    ) -> tuple[tuple[Comparator, ...], ...]:
+    """Comparators grouped by their readings on the census states, up to complement."""
+    if scn.fingerprint in _CENSUS_CLASSES:
+        return _CENSUS_CLASSES[scn.fingerprint]
+    states = sample_states(scn, CENSUS_STATES, np.random.default_rng(CENSUS_SEED))
+    groups: dict[bytes, list[Comparator]] = {}
+    for c in lib:
+        bits = sensed_codes(states, scn, [c]).astype(np.uint8)
+        if bits[0]:
+            bits ^= 1  # a complement splits the same way
+        groups.setdefault(bits.tobytes(), []).append(c)
+    out = tuple(sorted((tuple(sorted(g)) for g in groups.values()), key=lambda g: g[0]))
+    _CENSUS_CLASSES[scn.fingerprint] = out
+    return out
 
 
 def distinct_comparators(scn: Scenario) -> tuple[Comparator, ...]:

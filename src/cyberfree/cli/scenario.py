@@ -22,16 +22,19 @@ def _facts_lines(facts, cap: int) -> list[str]:
     sources = ", ".join(f"{k}: ({x:g}, {y:g})" for k, (x, y) in enumerate(facts.sources, 1))
     regions = ", ".join(f"{name} {'n/a (needs absent sources)' if n is None else n}"
                         for name, n in facts.regions.items())
-    n_sens, n_src = len(facts.distinct), len(facts.sources)
+    n_sens, n_src, n_act = len(facts.distinct), len(facts.sources), len(facts.actuators)
+    cell = ("" if facts.model == "point" else
+            [f"# cell: {facts.model} (actuators: {', '.join(facts.actuators)})"])
     return [
         "",
         "# What follows from it",
+        *cell,
         f"# sources: {n_src} ({sources})",
         f"# comparators: {facts.comparators}, distinct: {n_sens} ({', '.join(facts.distinct)})",
         "# classes (alike on the workspace): "
         + " | ".join(" = ".join(cls) for cls in facts.classes),
         f"# regions of the named sensor designs: {regions}",
-        f"# design space: (2^{n_sens} - 1) sensor sets x (2^{n_src} - 1) actuator sets = "
+        f"# design space: (2^{n_sens} - 1) sensor sets x (2^{n_act} - 1) actuator sets = "
         f"{facts.design_space} designs",
         f"# episode: {facts.steps} steps; a recorded evaluation (montecarlo.n_eval) needs "
         f"{format_bytes(facts.evaluation_bytes)} of the {format_bytes(cap)} memory cap",

@@ -17,8 +17,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from ..scenario import Scenario
 from ..sensors import Comparator, SensorError, equivalence_classes
 
@@ -99,32 +97,10 @@ class DesignSpace:
 
 
 def sensor_classes(scn: Scenario) -> tuple[tuple[Comparator, ...], ...]:
-    """The library's comparators grouped by the split they make, up to complement, sorted
-    and ordered by first member as :func:`~cyberfree.sensors.equivalence_classes` orders
-    them. A cell that senses its position alone: exactly those classes (bisector lines).
-    Another cell (the Janus cap reads which source is stronger ahead, so comparators on one
-    bisector differ): comparators that read alike, or complementary, on every census state
-    (:data:`~cyberfree.sensors.CENSUS_STATES` of seed ``CENSUS_SEED``, the states its
-    regions are found from); constant ones form one class."""
-    from ..sensors import (
-        CENSUS_SEED,
-        CENSUS_STATES,
-        comparator_library,
-        sample_states,
-        sensed_codes,
-    )
-
-    if scn.cell_model.senses_position_only():
-        return equivalence_classes(scn)
-    lib = comparator_library(scn)
-    states = sample_states(scn, CENSUS_STATES, np.random.default_rng(CENSUS_SEED))
-    groups: dict[bytes, list[Comparator]] = {}
-    for c in lib:
-        bits = sensed_codes(states, scn, [c]).astype(np.uint8)
-        if bits[0]:
-            bits ^= 1  # a complement splits the same way
-        groups.setdefault(bits.tobytes(), []).append(c)
-    return tuple(sorted((tuple(sorted(g)) for g in groups.values()), key=lambda g: g[0]))
+    """The library's comparators grouped by the split they make, up to complement
+    (:func:`~cyberfree.sensors.equivalence_classes`: exact bisector classes for a cell
+    that senses its position alone, census classes otherwise)."""
+    return equivalence_classes(scn)
 
 
 def _sensor_library(scn: Scenario, spec: str | Sequence[str] | None) -> tuple[Comparator, ...]:

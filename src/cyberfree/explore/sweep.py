@@ -44,6 +44,9 @@ _BUILD_CHUNK = 8
 Progress = Callable[..., None]
 #: without --search, larger spaces are refused (they take hours; search them instead)
 MAX_EXHAUSTIVE = 200_000
+#: most sensor sets of an exhaustive sweep: each costs one Algorithm 2 projection (the
+#: paper's cell has 1023; a cell whose 15 comparators all read differently has 32,767)
+MAX_EXHAUSTIVE_SETS = 4096
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,7 +163,8 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     front over ``objectives`` with hypervolume; front re-scored on a fresh seed and its
     hardware built. With ``search`` (``"nsga2"``), sensor sets are searched instead of
     enumerated until ``budget`` designs are stored (:mod:`cyberfree.explore.search`);
-    without it a space larger than ``max_exhaustive`` designs is refused. Everything is
+    without it a space larger than ``max_exhaustive`` designs or
+    :data:`MAX_EXHAUSTIVE_SETS` sensor sets is refused. Everything is
     validated before anything is written.
     """
     t0 = time.perf_counter()
@@ -172,6 +176,11 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
             raise SensorError(f"the space has {space.size:,} designs, more than --max-exhaustive "
                               f"{max_exhaustive:,}; search it instead (--search nsga2 --budget "
                               "N) or bound it (--max-sensors, --max-actuators)")
+        if space.n_sensor_sets > MAX_EXHAUSTIVE_SETS:
+            raise SensorError(f"the space has {space.n_sensor_sets:,} sensor sets, each one "
+                              f"Algorithm 2 projection, more than {MAX_EXHAUSTIVE_SETS:,}; "
+                              "search it instead (--search nsga2 --budget N) or bound it "
+                              "(--max-sensors, --sensors)")
     else:
         from .search import check_search
 

@@ -19,6 +19,15 @@ def _private_cache(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("CYBERFREE_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
 
 
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """The private cache for module-scoped fixtures, which run before the per-test one."""
+    path = tmp_path_factory.getbasetemp() / "cache"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CYBERFREE_CACHE", str(path))
+        yield path
+
+
 @pytest.fixture(scope="session")
 def quick_reproduction(tmp_path_factory):
     """One ``reproduce --quick`` run shared by the tests that read its outputs."""

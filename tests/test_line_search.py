@@ -25,15 +25,6 @@ ISSUE_ITERATE_KEYS = {"k", "gamma", "mean_cost", "entropy_nats", "kl_nats",
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    """Module-scoped fixtures run before conftest's per-test cache redirection."""
-    path = tmp_path_factory.getbasetemp() / "cache"
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CYBERFREE_CACHE", str(path))
-        yield path
-
-
-@pytest.fixture(scope="module")
 def small(cache):
     from cyberfree import paper_scenario
 

@@ -39,14 +39,6 @@ class HeadedJanus(JanusSwimmer):
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    path = tmp_path_factory.getbasetemp() / "cache"
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CYBERFREE_CACHE", str(path))
-        yield path
-
-
-@pytest.fixture(scope="module")
 def janus(cache):
     return load_scenario("janus").with_changes(montecarlo=SMALL_MC)
 

@@ -598,6 +598,18 @@ def _record_step(traj, traj_act, hist, c, hbox, i0, m, k, xs, ys, vxs, vys, acc,
 
 
 @njit(cache=True, inline="always")
+def goal_outcome(live, done_at, d2, steps, dt, delta2, penalty):
+    """Goal mode's (cost, steps taken) of a finished lane at squared goal distance d2: the
+    time to the goal, or ``steps·dt + penalty·distance`` when never within δ
+    (docs/method.md §8.1)."""
+    if not live:
+        return done_at * dt, done_at
+    if d2 < delta2:
+        return steps * dt, steps
+    return steps * dt + penalty * np.sqrt(d2), done_at
+
+
+@njit(cache=True, inline="always")
 def _finish_lanes(cost, final, taken, i0, m, xs, ys, vxs, vys, Js, live, done_at, goalmode,
                   steps, fpar, goal, P1):
     """Final states, costs and steps taken of a block's m lanes: episode cost with the
@@ -611,15 +623,9 @@ def _finish_lanes(cost, final, taken, i0, m, xs, ys, vxs, vys, Js, live, done_at
         final[i, 2] = vxs[lane]
         final[i, 3] = vys[lane]
         if goalmode:
-            if live[lane]:
-                d2 = (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2
-                if d2 < delta2:
-                    done_at[lane] = steps
-                    cost[i] = steps * dt
-                else:
-                    cost[i] = steps * dt + fpar[F_PENALTY] * np.sqrt(d2)
-            else:
-                cost[i] = done_at[lane] * dt
+            d2 = (xs[lane] - goal[0]) ** 2 + (ys[lane] - goal[1]) ** 2
+            cost[i], done_at[lane] = goal_outcome(live[lane], done_at[lane], d2, steps, dt,
+                                                  delta2, fpar[F_PENALTY])
             taken[i] = done_at[lane]
         else:
             cost[i] = Js[lane] + _quad(P1, xs[lane] - goal[0], ys[lane] - goal[1],

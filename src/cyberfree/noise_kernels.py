@@ -164,6 +164,19 @@ def normals(seed, index, step, pair):
 
 
 @njit(cache=True, inline="always")
+def receptor_noise(nsrc, key, ctr, s, out):
+    """One lane's readings ``out`` (one per source, lower reads stronger) become
+    ``log out_u − s·ξ_u``, ξ_u from pairs ``ctr + 1, ctr + 2, …`` (``out`` padded to an
+    even length)."""
+    for u in range(nsrc):
+        out[u] = _log(out[u])
+    for p in range((nsrc + 1) // 2):
+        z0, z1 = normal_pair(key, ctr + np.uint64(p + 1))
+        out[2 * p] -= s * z0
+        out[2 * p + 1] -= s * z1
+
+
+@njit(cache=True, inline="always")
 def _noisy_logd(x, y, src, eps2, key, ctr, s, out):
     """One lane: ``log max(r², ε²) − s·ξ_u`` of every source u; with ``s = 0`` the squared
     distances themselves (no draws, no log: the noiseless readings exactly)."""
@@ -171,16 +184,13 @@ def _noisy_logd(x, y, src, eps2, key, ctr, s, out):
     for u in range(nsrc):
         out[u] = max((x - src[u, 0]) ** 2 + (y - src[u, 1]) ** 2, eps2)
     if s > 0.0:
-        for u in range(nsrc):
-            out[u] = _log(out[u])
-        for p in range((nsrc + 1) // 2):
-            z0, z1 = normal_pair(key, ctr + np.uint64(p + 1))
-            out[2 * p] -= s * z0
-            out[2 * p + 1] -= s * z1  # ``out`` padded to an even length
+        receptor_noise(nsrc, key, ctr, s, out)
 
 
 @njit(cache=True, inline="always")
-def _code_of(ld, sens):
+def code_of(ld, sens):
+    """The region code of one lane's readings: bit q where sensor q's first source reads
+    lower (stronger) than its second."""
     code = 0
     for q in range(sens.shape[0]):
         if ld[sens[q, 0]] < ld[sens[q, 1]]:
@@ -196,10 +206,10 @@ def _noisy_lookup(x, y, ipar, raster, rbox, sens, table, src, osens, ocode, oact
     override = ipar[I_OVERRIDE] != 0
     if region or override:
         _noisy_logd(x, y, src, eps2, key, ctr, s, ld)
-    if override and _code_of(ld, osens) == ocode:
+    if override and code_of(ld, osens) == ocode:
         return oact
     if region:
-        return table[_code_of(ld, sens)]
+        return table[code_of(ld, sens)]
     nx = raster.shape[0]
     ny = raster.shape[1]
     fx = min(max((x - rbox[0]) * rbox[2], 0.0), nx - 1.0)

@@ -20,7 +20,7 @@ from .models.point import PointCell
 from .noise import noise_of, physical_actuators
 from .policies import Plan, Policy, mode_actuators
 from .scenario import Scenario
-from .sensors import Comparator, sensor_pairs
+from .sensors import Comparator, sample_states, sensor_pairs
 
 __all__ = ["RolloutResult", "rollout", "initial_conditions", "kernel_args"]
 
@@ -32,14 +32,7 @@ def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
         raise ValueError(f"n must be a positive count; got {n}")
     check_memory(rollout_bytes(n, 0, record=False), f"{n} starts",
                  "the number of trajectories (--n, montecarlo.n_*)")
-    rng = np.random.default_rng(seed)
-    (x0, x1), (y0, y1) = scn.bounds
-    cell = scn.cell_model
-    starts = np.zeros((n, cell.dim))
-    starts[:, 0] = rng.uniform(x0, x1, n)
-    starts[:, 1] = rng.uniform(y0, y1, n)
-    starts[:, 2:] = cell.sample_rest(rng, n)
-    return starts
+    return sample_states(scn, n, np.random.default_rng(seed))
 
 
 @dataclass(frozen=True, eq=False)

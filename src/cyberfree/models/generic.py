@@ -35,8 +35,16 @@ from cyberfree.kernels import (
     I_TERMINAL_ADJ,
     N_CHUNKS,
     _bin,
+    goal_outcome,
 )
-from cyberfree.noise_kernels import PAIRS_PER_STEP, _log, lane_key, normal_pair, seed_key
+from cyberfree.noise_kernels import (
+    PAIRS_PER_STEP,
+    code_of,
+    lane_key,
+    normal_pair,
+    receptor_noise,
+    seed_key,
+)
 
 # isort: split
 # --- model binding (a generated copy replaces the lines up to its end) ---
@@ -100,22 +108,7 @@ def _readings(st, par, src, eps2, key, k, stride, s, out):
         for u in range(nsrc):
             out[u] = max((x - src[u, 0]) ** 2 + (y - src[u, 1]) ** 2, eps2)
     if s > 0.0:
-        base = np.uint64(k * stride)
-        for u in range(nsrc):
-            out[u] = _log(out[u])
-        for p in range((nsrc + 1) // 2):
-            z0, z1 = normal_pair(key, base + np.uint64(p + 1))
-            out[2 * p] -= s * z0
-            out[2 * p + 1] -= s * z1  # ``out`` padded to an even length
-
-
-@njit(cache=True, inline="always")
-def _code(ld, sens):
-    code = 0
-    for q in range(sens.shape[0]):
-        if ld[sens[q, 0]] < ld[sens[q, 1]]:
-            code |= 1 << q
-    return code
+        receptor_noise(nsrc, key, np.uint64(k * stride), s, out)
 
 
 @njit(cache=True)
@@ -226,13 +219,13 @@ def rollout(starts, nidx, nseed, npar, stride, ipar, fpar, par, raster, rbox, se
                     if reads:
                         _readings(S[lane], par, src, eps2, keys[lane], k, stride, sensor, ld)
                     if base_kind == BASE_REGION:
-                        code = _code(ld, sens)
+                        code = code_of(ld, sens)
                         if do_codes:
                             codes[i, k] = code
                     h = hold[i]
                     if k < nhold and h >= 0:
                         a = h
-                    elif per_traj and _code(ld, osens) == oinside[i, 0]:
+                    elif per_traj and code_of(ld, osens) == oinside[i, 0]:
                         a = oinside[i, 1]
                     elif base_kind == BASE_REGION:
                         a = table[code]
@@ -261,19 +254,13 @@ def rollout(starts, nidx, nseed, npar, stride, ipar, fpar, par, raster, rbox, se
                 if do_codes and base_kind == BASE_REGION:
                     # the code at the final state, read as the step after the last would
                     _readings(S[lane], par, src, eps2, keys[lane], steps, stride, sensor, ld)
-                    codes[i, steps] = _code(ld, sens)
+                    codes[i, steps] = code_of(ld, sens)
                 for q in range(d):
                     final[i, q] = S[lane, q]
                 if goalmode:
-                    if live[lane]:
-                        d2 = (S[lane, 0] - goal[0]) ** 2 + (S[lane, 1] - goal[1]) ** 2
-                        if d2 < delta2:
-                            done_at[lane] = steps
-                            cost[i] = steps * dt
-                        else:
-                            cost[i] = steps * dt + fpar[F_PENALTY] * np.sqrt(d2)
-                    else:
-                        cost[i] = done_at[lane] * dt
+                    d2 = (S[lane, 0] - goal[0]) ** 2 + (S[lane, 1] - goal[1]) ** 2
+                    cost[i], done_at[lane] = goal_outcome(live[lane], done_at[lane], d2, steps,
+                                                          dt, delta2, fpar[F_PENALTY])
                     taken[i] = done_at[lane]
                 else:
                     cost[i] = Js[lane] + _quadn(P1, S[lane], goal)
@@ -314,7 +301,7 @@ def _mig(s0, ipar, fpar, par, raster, rbox, sens, table, src, rows, modes, goal,
             a = nominal_fixed
         elif ipar[I_BASE] == BASE_REGION:
             _readings(xs[k], par, src, eps2, np.uint64(0), k, 1, 0.0, ld)
-            a = table[_code(ld, sens)]
+            a = table[code_of(ld, sens)]
         else:
             fx = min(max((x - rbox[0]) * rbox[2], 0.0), nx - 1.0)
             fy = min(max((y - rbox[1]) * rbox[3], 0.0), ny - 1.0)
@@ -377,5 +364,5 @@ def state_codes(states, par, src, eps2, sens):
         ld = np.empty(2 * ((src.shape[0] + 1) // 2))
         for i in range((c * n) // N_CHUNKS, ((c + 1) * n) // N_CHUNKS):
             _readings(states[i], par, src, eps2, np.uint64(0), 0, 1, 0.0, ld)
-            out[i] = _code(ld, sens)
+            out[i] = code_of(ld, sens)
     return out

@@ -128,8 +128,9 @@ def _null():
 def _print(result: dict) -> None:
     noise = result["noise"]
     click.echo(f"{result['design']} ({result['hardware']})")
-    click.echo(f"noise: diffusion {noise['diffusion']:g}, sensor {noise['sensor']:g}, broken "
-               f"{noise['fail'] or 'none'}, seed {noise['seed']}")
+    rotation = f", rotation {noise['rotation']:g}" if noise.get("rotation") else ""
+    click.echo(f"noise: diffusion {noise['diffusion']:g}{rotation}, sensor {noise['sensor']:g}, "
+               f"broken {noise['fail'] or 'none'}, seed {noise['seed']}")
     click.echo(f"mean cost {result['mean_cost']:.4g}, final distance "
                f"{result['mean_final_distance']:.4g}, KL {result['kl_nats']:.4g} nats, h "
                f"{result['entropy_nats']:.4g} nats (discrete MPC under the same noise: cost "

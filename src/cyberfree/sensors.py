@@ -284,15 +284,36 @@ def sensed_regions(scn: Scenario, sensors: Sequence[Comparator]) -> RegionMap:
     sensors = tuple(sensors)
     if scn.cell_model.senses_position_only():
         return region_map(scn, sensors)
-    st = sample_states(scn, CENSUS_STATES, np.random.default_rng(CENSUS_SEED))
+    key = (scn.fingerprint, tuple(c.name for c in sensors))
+    if key in _CENSUS_MAPS:
+        return _CENSUS_MAPS[key]
+    st = _census_states(scn)
     codes = sensed_codes(st, scn, sensors)
     uniq, inv, counts = np.unique(codes, return_inverse=True, return_counts=True)
     (x0, x1), (y0, y1) = scn.bounds
     cx = np.bincount(inv, weights=st[:, 0], minlength=len(uniq)) / counts
     cy = np.bincount(inv, weights=st[:, 1], minlength=len(uniq)) / counts
-    return RegionMap(sensors, _frozen(uniq.astype(np.int64)), (),
+    rmap = RegionMap(sensors, _frozen(uniq.astype(np.int64)), (),
                      _frozen(counts / counts.sum() * (x1 - x0) * (y1 - y0)),
                      _frozen(np.column_stack([cx, cy])))
+    if len(_CENSUS_MAPS) >= _CENSUS_MEMO:
+        _CENSUS_MAPS.pop(next(iter(_CENSUS_MAPS)))
+    _CENSUS_MAPS[key] = rmap
+    return rmap
+
+
+_CENSUS_MEMO = 256  # census region maps kept per process (a projection reads its own twice)
+_CENSUS_MAPS: dict[tuple, RegionMap] = {}
+_CENSUS_STATES: dict[str, np.ndarray] = {}
+
+
+def _census_states(scn: Scenario) -> np.ndarray:
+    """The census states of a scenario's cell (drawn once per process)."""
+    if scn.fingerprint not in _CENSUS_STATES:
+        _CENSUS_STATES.clear()
+        _CENSUS_STATES[scn.fingerprint] = sample_states(
+            scn, CENSUS_STATES, np.random.default_rng(CENSUS_SEED))
+    return _CENSUS_STATES[scn.fingerprint]
 
 
 def sample_in_sensed(scn: Scenario, rmap: RegionMap, n_per_region: int, seed: int,
@@ -403,7 +424,7 @@ def _census_classes(scn: Scenario, lib: Sequence[Comparator]
     """Comparators grouped by their readings on the census states, up to complement."""
     if scn.fingerprint in _CENSUS_CLASSES:
         return _CENSUS_CLASSES[scn.fingerprint]
-    states = sample_states(scn, CENSUS_STATES, np.random.default_rng(CENSUS_SEED))
+    states = _census_states(scn)
     groups: dict[bytes, list[Comparator]] = {}
     for c in lib:
         bits = sensed_codes(states, scn, [c]).astype(np.uint8)

@@ -64,7 +64,7 @@ def design_space_size(scn: Scenario) -> int:
 
 
 def _evaluation_bytes(scn: Scenario) -> int:
-    return rollout_bytes(scn.montecarlo.n_eval, scn.steps, record=True,
+    return rollout_bytes(scn.montecarlo.n_eval, scn.steps, record=True, dim=scn.cell_model.dim,
                          histogram=tuple(scn.montecarlo.kl_grid))
 
 

@@ -26,8 +26,9 @@ __all__ = [
 ENV_MAX_MEMORY = "CYBERFREE_MAX_MEMORY"
 DEFAULT_MAX_MEMORY = 4 * 2**30
 
-#: bytes kept per trajectory whatever is recorded: start (4 floats), final state (4),
-#: cost, steps taken, held actuator
+#: bytes kept per trajectory whatever is recorded, for the paper's cell: start (4 floats),
+#: final state (4), cost, steps taken, held actuator (:func:`rollout_bytes` scales the
+#: states with another cell's dimension)
 PER_TRAJECTORY = 8 * 4 + 8 * 4 + 8 + 8 + 4
 #: bytes of one recorded state (4 floats) and of one recorded actuator index (int32)
 STATE_BYTES, ACTUATOR_BYTES = 8 * 4, 4
@@ -71,11 +72,13 @@ def format_bytes(n: float) -> str:
 
 
 def rollout_bytes(n: int, steps: int, *, record: bool,
-                  histogram: tuple[int, int] | None = None) -> int:
-    """Memory of one batch of ``n`` rollouts of ``steps`` steps (exact Python integers)."""
-    total = int(n) * PER_TRAJECTORY
+                  histogram: tuple[int, int] | None = None, dim: int = 4) -> int:
+    """Memory of one batch of ``n`` rollouts of ``steps`` steps of a ``dim``-coordinate
+    state (4: the paper's cell), in exact Python integers."""
+    state = 8 * int(dim)  # one float64 state
+    total = int(n) * (PER_TRAJECTORY - 2 * STATE_BYTES + 2 * state)
     if record:
-        total += int(n) * ((int(steps) + 1) * STATE_BYTES + int(steps) * ACTUATOR_BYTES)
+        total += int(n) * ((int(steps) + 1) * state + int(steps) * ACTUATOR_BYTES)
     if histogram is not None:
         total += HISTOGRAM_CHUNKS * int(histogram[0]) * int(histogram[1]) * 8
     return total

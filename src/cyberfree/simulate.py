@@ -30,7 +30,7 @@ def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
     rest for the paper's cell), from ``seed`` (docs/method.md §5.3)."""
     if n <= 0:
         raise ValueError(f"n must be a positive count; got {n}")
-    check_memory(rollout_bytes(n, 0, record=False), f"{n} starts",
+    check_memory(rollout_bytes(n, 0, record=False, dim=scn.cell_model.dim), f"{n} starts",
                  "the number of trajectories (--n, montecarlo.n_*)")
     return sample_states(scn, n, np.random.default_rng(seed))
 
@@ -192,7 +192,7 @@ def rollout(
     if inside is not None:
         plan, oinside = _with_inside(scn, plan, n, *inside)
     nsteps = scn.steps if steps is None else int(steps)
-    check_memory(rollout_bytes(n, nsteps, record=record, histogram=histogram),
+    check_memory(rollout_bytes(n, nsteps, record=record, histogram=histogram, dim=d),
                  f"{n} rollouts x {nsteps} steps{' recording trajectories' if record else ''}",
                  "the number of trajectories (--n, montecarlo.n_*) or the steps (--steps, "
                  "dynamics.tf / dynamics.dt)" + (" or montecarlo.kl_grid" if histogram else ""))

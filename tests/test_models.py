@@ -332,3 +332,20 @@ def test_bench_measures_the_janus_swimmer():
     assert seconds > 0 and steps == janus.steps
     # the paper's benchmark raster is unchanged: its modes mod 7, as pinned before
     assert benchmark_policy(cf.paper_scenario()).modes.max() == 6
+
+
+def test_a_scenario_without_cost_takes_its_cell_s_weights():
+    """No [cost] table: Q and P1 are the cell model's default weights (position only for
+    the Janus swimmer); a written table is kept as written."""
+    from cyberfree.scenario import Scenario, resolve_scenario
+
+    data = resolve_scenario("janus")
+    written = Scenario.model_validate(data)
+    assert written.cost.Q == [10.0, 10.0, 0.0]
+    data.pop("cost")
+    scn = Scenario.model_validate(data)
+    np.testing.assert_array_equal(np.diag(scn.Q), scn.cell_model.default_weights())
+    np.testing.assert_array_equal(scn.P1, scn.Q)
+    data["model"] = {"kind": "nope"}
+    with pytest.raises(ValueError, match="model.kind 'nope' is unknown"):
+        Scenario.model_validate(data)

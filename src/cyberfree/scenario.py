@@ -216,6 +216,29 @@ class Scenario(_Section):
     seeds: Seeds
     noise: Noise | None = None
 
+    @model_validator(mode="before")
+    @classmethod
+    def _model_weights(cls, data: Any) -> Any:
+        """A scenario without a ``[cost]`` table takes its cell model's weights for Q and P1
+        (docs/models.md §1); one that has it is left as written."""
+        if not isinstance(data, dict) or "cost" in data:
+            return data
+        table = data.get("model") or {}
+        if not isinstance(table, dict):
+            return data
+        from .models import model_class
+
+        cell_class = model_class(str(table.get("kind", "point")))  # unknown: its one line
+        try:
+            cell = cell_class.from_table({k: v for k, v in table.items() if k != "kind"})
+        except ValidationError:  # bad parameters, named where the table is validated:
+            try:  # the weights of the defaults meanwhile
+                cell = cell_class()
+            except ValidationError:
+                return data
+        w = [float(v) for v in cell.default_weights()]
+        return {**data, "cost": {"Q": w, "P1": list(w)}}
+
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         cell = self.cell_model

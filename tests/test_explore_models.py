@@ -16,13 +16,19 @@ from cyberfree.explore import explore
 from cyberfree.explore.export import export_stored
 from cyberfree.explore.page import regions_picture
 from cyberfree.explore.score import SweepInputs, score_chunk
-from cyberfree.explore.space import design_space, parse_design, sensor_classes
+from cyberfree.explore.space import design_space, parse_design
 from cyberfree.explore.store import ROW_FIELDS
 from cyberfree.metrics import evaluate, ideal_reference
 from cyberfree.noise import with_noise
 from cyberfree.policies import FixedMode, RasterPolicy, RegionPolicy
 from cyberfree.scenario import load_scenario
-from cyberfree.sensors import SensorError, distinct_comparators, parse_sensors, sensed_regions
+from cyberfree.sensors import (
+    SensorError,
+    distinct_comparators,
+    equivalence_classes,
+    parse_sensors,
+    sensed_regions,
+)
 from cyberfree.synthesis.projection import project
 
 SMALL = {"montecarlo": {"n_eval": 200, "n_projection": 30}}
@@ -54,7 +60,8 @@ def test_sensor_classes_follow_what_the_cell_reads(janus):
     """The cap reads which source is stronger ahead: comparators on one bisector (1/2 and
     3/4) split the states differently. Heading-blind (κ = 0) it senses its position alone,
     and the classes are the paper's bisector lines."""
-    assert all(len(c) == 1 for c in sensor_classes(janus)) and len(sensor_classes(janus)) == 15
+    assert all(len(c) == 1 for c in equivalence_classes(janus)) \
+        and len(equivalence_classes(janus)) == 15
     assert design_space(janus, sensors="1/2,3/4").sensor_names == ("1/2", "3/4")
     blind = janus.with_changes(model={"kind": "janus", "anisotropy": 0.0})
     assert design_space(blind).sensors == distinct_comparators(blind)

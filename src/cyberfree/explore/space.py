@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from ..scenario import Scenario
 from ..sensors import Comparator, SensorError, equivalence_classes
 
-__all__ = ["DesignSpace", "design_space", "parse_design", "sensor_classes"]
+__all__ = ["DesignSpace", "design_space", "parse_design"]
 
 
 def _popcount(mask: int) -> int:
@@ -96,17 +96,10 @@ class DesignSpace:
                 "max_sensors": self.max_sensors, "max_actuators": self.max_actuators}
 
 
-def sensor_classes(scn: Scenario) -> tuple[tuple[Comparator, ...], ...]:
-    """The library's comparators grouped by the split they make, up to complement
-    (:func:`~cyberfree.sensors.equivalence_classes`: exact bisector classes for a cell
-    that senses its position alone, census classes otherwise)."""
-    return equivalence_classes(scn)
-
-
 def _sensor_library(scn: Scenario, spec: str | Sequence[str] | None) -> tuple[Comparator, ...]:
     from ..sensors import parse_sensors
 
-    classes = sensor_classes(scn)
+    classes = equivalence_classes(scn)
     if spec is None:
         return tuple(c[0] for c in classes)
     try:

@@ -330,11 +330,13 @@ def sample_in_sensed(scn: Scenario, rmap: RegionMap, n_per_region: int, seed: in
         st = sample_states(scn, CENSUS_STATES // 4, rng)
         drawn += len(st)
         idx = rmap.index_of(sensed_codes(st, scn, rmap.sensors))
+        order = np.argsort(idx, kind="stable")  # grouped by code, in draw order within
+        first = np.searchsorted(idx[order], np.arange(want + 1))  # codes off the map: -1
         for k in np.flatnonzero(have < n_per_region):
-            rows = st[idx == k][: n_per_region - have[k]]
-            if len(rows):
-                found[k].append(rows)
-                have[k] += len(rows)
+            take = order[first[k]:first[k + 1]][: n_per_region - have[k]]
+            if len(take):
+                found[k].append(st[take])
+                have[k] += len(take)
     parts = [np.concatenate(f) for f in found if f]
     return np.concatenate(parts) if parts else np.zeros((0, scn.cell_model.dim))
 

@@ -349,3 +349,14 @@ def test_a_scenario_without_cost_takes_its_cell_s_weights():
     data["model"] = {"kind": "nope"}
     with pytest.raises(ValueError, match="model.kind 'nope' is unknown"):
         Scenario.model_validate(data)
+
+
+def test_a_model_drawing_more_normals_than_the_kernels_hold_is_refused():
+    from cyberfree.models import JanusSwimmer, ModelError
+    from cyberfree.models.compile import kernels_for
+
+    class Greedy(JanusSwimmer):
+        n_noise = 9
+
+    with pytest.raises(ModelError, match=r"n_noise must be in 0\.\.8"):
+        kernels_for(Greedy)

@@ -21,7 +21,7 @@ from types import ModuleType
 
 from numba import njit
 
-from .base import CellModel
+from .base import CellModel, ModelError
 
 __all__ = ["kernels_for"]
 
@@ -69,6 +69,9 @@ def kernels_for(cls: type[CellModel]) -> ModuleType:
 
     if cls is PointCell:
         return generic
+    if not 0 <= cls.n_noise <= generic.MAX_DRAWS:
+        raise ModelError(f"{cls.__name__}.n_noise must be in 0..{generic.MAX_DRAWS} normal "
+                         f"draws per step; got {cls.n_noise}")
     step = cls.step
     jac = cls.jacobian
     template = Path(generic.__file__).read_text(encoding="utf-8")

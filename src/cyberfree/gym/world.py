@@ -1,0 +1,205 @@
+"""A scenario and a design as the environments step them (docs/rl.md): the arrays of the
+generated step-N-lanes kernels, what the built cell observes, and which modes it may use.
+
+A :class:`CellWorld` is plain data; :meth:`CellWorld.advance` moves any number of lanes one
+step in one compiled call (:mod:`cyberfree.models.generate`, ``advance_*``), each lane at its
+own step of its own episode, with the noise and readings the rollout of
+:func:`cyberfree.simulate.rollout` draws there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from types import ModuleType
+
+import numpy as np
+
+from ..noise import noise_of
+from ..policies import mode_actuators
+from ..scenario import Scenario, load_scenario
+from ..sensors import Comparator, SensorError, parse_sensors, sensed_regions, sensor_pairs
+from ..simulate import model_noise
+
+__all__ = ["OBSERVATIONS", "SERIAL_LANES", "CellWorld", "GymInputError", "cell_world",
+           "checked_starts", "region_index", "spaces_of"]
+
+#: observation kinds: the design's region (``regions``) or its comparator bits (``bits``)
+OBSERVATIONS = ("regions", "bits")
+#: up to this many lanes step in one thread (no thread start-up for a single cell)
+SERIAL_LANES = 512
+
+
+class GymInputError(ValueError):
+    """An environment that cannot be built (a bad observation kind, memory bits); one line."""
+
+
+@dataclass(frozen=True, eq=False)
+class CellWorld:
+    """Everything one step of a lane reads, as arrays (built by :func:`cell_world`).
+
+    ``modes`` are the cell's modes the design may apply (action ``a`` applies mode
+    ``modes[a]``; σ0 is action 0); ``region_codes`` the codes of the design's regions in D
+    (observation ``regions``: index r is code ``region_codes[r]``, index R any other code);
+    ``sensors`` empty for the full-state observation (the ideal-controller baseline).
+    """
+
+    scenario: Scenario = field(repr=False)
+    sensors: tuple[Comparator, ...]
+    modes: tuple[int, ...]
+    observation: str  # "regions", "bits" or "state"
+    region_codes: np.ndarray = field(repr=False)
+    kernels: ModuleType = field(repr=False)
+    par: np.ndarray = field(repr=False)
+    sensor_noise: float = 0.0
+    draws: bool = False
+    noisy: bool = False
+    stride: int = 0
+    noise_seed: int = 0
+    sens: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2), np.int64))
+    src: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2)))
+    prows: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((1, 1)))
+
+    @property
+    def steps(self) -> int:
+        """Steps of an episode, tf/dt."""
+        return self.scenario.steps
+
+    @property
+    def dim(self) -> int:
+        return self.scenario.cell_model.dim
+
+    @property
+    def n_regions(self) -> int:
+        return len(self.region_codes)
+
+    def advance(self, states: np.ndarray, nidx: np.ndarray, kstep: np.ndarray,
+                actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every lane ``states[i]`` (in place) one step under mode ``modes[actions[i]]``,
+        lane i at step ``kstep[i]`` drawing noise as ``nidx[i]``: (stage costs, dt-weighted,
+        the terminal cost added on a lane's last step; codes read after the step)."""
+        scn = self.scenario
+        modes = np.asarray(self.modes, np.int64)[np.asarray(actions, np.int64)]
+        name = f"advance_{'noisy' if self.noisy else 'quiet'}"
+        fn = getattr(self.kernels, name + ("_serial" if len(states) <= SERIAL_LANES else ""))
+        return fn(states, nidx, kstep, np.uint64(self.noise_seed), self.sensor_noise,
+                  self.draws, self.stride, self.steps, scn.dt, float(scn.dynamics.eps) ** 2,
+                  self.par, self.sens, self.src, self.prows, scn.goal_state, scn.Q, scn.P1,
+                  modes)
+
+    def read(self, states: np.ndarray, nidx: np.ndarray, kstep: np.ndarray) -> np.ndarray:
+        """The codes lanes read at their steps (an episode's first reading)."""
+        return self.kernels.lane_codes(states, nidx, kstep, np.uint64(self.noise_seed),
+                                       self.sensor_noise, self.stride,
+                                       float(self.scenario.dynamics.eps) ** 2, self.par,
+                                       self.src, self.sens)
+
+    def observe(self, states: np.ndarray, codes: np.ndarray) -> np.ndarray:
+        """What the built cell senses: region indices (n,), comparator bits (n, k), or the
+        states themselves (float32) without a design."""
+        if self.observation == "state":
+            return states.astype(np.float32)
+        if self.observation == "bits":
+            return ((codes[:, None] >> np.arange(len(self.sensors))) & 1).astype(np.int8)
+        return region_index(self.region_codes, codes)
+
+    def info_map(self) -> dict:
+        """The observation's meaning: region index → comparator code (−1: any code outside
+        the design's regions), the comparators (bit order) and the modes of the actions."""
+        out: dict = {"modes": list(self.modes),
+                     "mode_names": [self.scenario.cell_model.mode_names(self.scenario)[m]
+                                    for m in self.modes]}
+        if self.sensors:
+            out["sensors"] = [c.name for c in self.sensors]
+            out["region_codes"] = [int(c) for c in self.region_codes] + [-1]
+        return out
+
+
+def region_index(region_codes: np.ndarray, codes: np.ndarray) -> np.ndarray:
+    """Index of each code among the sorted ``region_codes``; ``len(region_codes)`` for a code
+    that is none of them (a noisy reading, or a cell outside D)."""
+    pos = np.searchsorted(region_codes, codes)
+    hit = pos < len(region_codes)
+    hit[hit] = region_codes[pos[hit]] == codes[hit]
+    return np.where(hit, pos, len(region_codes)).astype(np.int64)
+
+
+def _modes(scn: Scenario, actuators: str | Sequence[int | str] | None) -> tuple[int, ...]:
+    """σ0 and every mode the chosen actuators make (all of the cell's without a choice)."""
+    if actuators is None:
+        return tuple(range(scn.n_modes))
+    from ..explore.space import design_space
+
+    return design_space(scn, actuators=actuators).library_modes()
+
+
+def cell_world(scenario: Scenario | str = "paper",
+               sensors: str | Sequence[str | Comparator] | None = None,
+               actuators: str | Sequence[int | str] | None = None, *, memory_bits: int = 0,
+               observation: str = "regions") -> CellWorld:
+    """The world of ``scenario`` (a :class:`~cyberfree.scenario.Scenario` or a built-in name
+    or TOML path) for a design of ``sensors`` (None: the full state is observed) and
+    ``actuators`` (1-based ids or names; None: all); ``observation`` is ``regions`` or
+    ``bits`` for a design. Bad input raises one line naming the field and rule."""
+    scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if isinstance(memory_bits, bool) or not isinstance(memory_bits, int | np.integer) \
+            or memory_bits < 0:
+        raise GymInputError(f"memory_bits must be a count >= 0; got {memory_bits!r}")
+    if memory_bits != 0:
+        raise GymInputError(f"memory_bits must be 0: designs with memory (here {memory_bits} "
+                            "bits) are not yet available")
+    if observation not in OBSERVATIONS:
+        raise GymInputError(f"observation must be one of {', '.join(OBSERVATIONS)}; "
+                            f"got {observation!r}")
+    if sensors is None:
+        chosen: tuple[Comparator, ...] = ()
+        kind = "state"
+        codes = np.zeros(0, np.int64)
+    else:
+        chosen = parse_sensors(sensors if isinstance(sensors, str) else list(sensors), scn)
+        if not chosen:
+            raise SensorError("sensors: give at least one comparator, or None for the state")
+        kind = observation
+        codes = np.asarray(sensed_regions(scn, chosen).codes, dtype=np.int64)
+    modes = _modes(scn, actuators)
+    cell = scn.cell_model
+    par, npar, stride = model_noise(scn)
+    noise = noise_of(scn)
+    acts = mode_actuators(scn)
+    prows = np.ascontiguousarray(cell.broken_rows(scn, acts, noise.fail) if noise.fail
+                                 else acts)
+    from ..models.generate import kernels_for
+
+    gk = kernels_for(type(cell), cell.dim, acts.shape[1], scn.n_sources, len(par))
+    return CellWorld(scenario=scn, sensors=chosen, modes=tuple(int(m) for m in modes),
+                     observation=kind, region_codes=codes, kernels=gk, par=par,
+                     sensor_noise=float(npar[0]), draws=bool(npar[1]),
+                     noisy=bool(npar[0] > 0.0 or npar[1] != 0.0), stride=int(stride),
+                     noise_seed=int(noise.seed), sens=sensor_pairs(chosen),
+                     src=np.ascontiguousarray(scn.source_xy, dtype=np.float64), prows=prows)
+
+
+def spaces_of(world: CellWorld):
+    """(observation space, action space) of one cell: Discrete(R + 1) regions (index R: a
+    code outside them), MultiBinary(k) bits, or a float64 Box of the state; Discrete
+    actions over the design's modes."""
+    from gymnasium import spaces
+
+    if world.observation == "regions":
+        obs = spaces.Discrete(world.n_regions + 1)
+    elif world.observation == "bits":
+        obs = spaces.MultiBinary(len(world.sensors))
+    else:
+        obs = spaces.Box(-np.inf, np.inf, (world.dim,), np.float64)
+    return obs, spaces.Discrete(len(world.modes))
+
+
+def checked_starts(world: CellWorld, start, n: int) -> np.ndarray:
+    """Given starts as (n, d) float64, C order; GymInputError naming the rule otherwise."""
+    d = world.dim
+    arr = np.asarray(start, dtype=np.float64)
+    if arr.size != n * d or not np.all(np.isfinite(arr)):
+        names = ",".join(world.scenario.cell_model.state_names)
+        raise GymInputError(f"options['start'] must be {n} finite state(s) ({names}); got "
+                            f"shape {arr.shape}")
+    return np.ascontiguousarray(arr.reshape(n, d)).copy()

@@ -96,9 +96,9 @@ class CellWorld:
 
     def observe(self, states: np.ndarray, codes: np.ndarray) -> np.ndarray:
         """What the built cell senses: region indices (n,), comparator bits (n, k), or the
-        states themselves (float32) without a design."""
+        states themselves (float64) without a design."""
         if self.observation == "state":
-            return states.astype(np.float32)
+            return states.copy()
         if self.observation == "bits":
             return ((codes[:, None] >> np.arange(len(self.sensors))) & 1).astype(np.int8)
         return region_index(self.region_codes, codes)

@@ -116,12 +116,14 @@ class SensorDesign:
     ``table`` is the design (code → mode over the regions of D): the one-pass projection
     (the paper's) unless ``design_table == "iterated"``. ``projection`` is the full
     Algorithm 2 record (every round when iterated), ``evaluation`` scores ``table``, and
-    ``iterated_evaluation`` the iterated table when the projection was iterated.
+    ``iterated_evaluation`` the iterated table when the projection was iterated. A learned
+    table (``design_table == "learned"``) carries its
+    :class:`~cyberfree.synthesis.learning.LearningResult` as ``projection`` instead.
     """
 
     name: str
     scenario: Scenario = field(repr=False)
-    projection: ProjectionResult
+    projection: Any  # ProjectionResult, or the LearningResult of a learned table
     table: Mapping[int, int]
     design_table: str
     region_map: RegionMap = field(repr=False)
@@ -156,9 +158,17 @@ class SensorDesign:
         return None if self.hardware is None else self.hardware.logic_depth
 
     @property
-    def time_to_goal_cost(self) -> float:
-        """Closed-loop time-to-goal cost of the design over the projection's starts."""
+    def record_kind(self) -> str:
+        """What made the table: ``projection`` or ``learning`` (its record's JSON file)."""
+        return "projection" if isinstance(self.projection, ProjectionResult) else "learning"
+
+    @property
+    def time_to_goal_cost(self) -> float | None:
+        """Closed-loop time-to-goal cost of the design over the projection's starts (None
+        for a table that no projection made)."""
         p = self.projection
+        if not isinstance(p, ProjectionResult):
+            return None
         return p.table_costs[p.chosen_round - 1 if self.design_table == "iterated" else 0]
 
     def summary(self) -> dict:
@@ -209,7 +219,7 @@ class SensorDesign:
             "time_to_goal_cost": self.time_to_goal_cost,
             "closed_loop_recheck": dict(self.recheck),
             "seconds": self.seconds,
-            "projection": p.to_dict(),
+            self.record_kind: p.to_dict(),
         }
         if self.iterated_evaluation is not None:
             it = self.iterated_evaluation
@@ -250,8 +260,6 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
     the design figure there. Sensors are validated first, so a
     bad specification computes and writes nothing.
     """
-    from ..hardware import check_hardware, design_from_policy
-
     t0 = time.perf_counter()
     sensors = parse_sensors(sensors_spec, scn) if isinstance(sensors_spec, str) else \
         parse_sensors(list(sensors_spec), scn)
@@ -270,23 +278,43 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
                   iterate=iterate, max_rounds=max_rounds)
     ref = ideal_reference(scn, eval_reference) if eval_reference else None
     table = dict(res.table) if design_table == "iterated" else dict(res.history[0])
-    ev = evaluate(scn, RegionPolicy(sensors, table), name=name, reference=ref)
     ev_it = None
-    if iterate:
-        ev_it = ev if design_table == "iterated" else evaluate(
-            scn, res.policy, name=f"{name} (iterated)", reference=ref)
+    if iterate and design_table != "iterated":
+        ev_it = evaluate(scn, res.policy, name=f"{name} (iterated)", reference=ref)
+    return table_design(scn, res, table, name=name, design_table=design_table, reference=ref,
+                        reference_label=label, out=out, figures=figures, bench=bench, t0=t0,
+                        iterated_evaluation=ev_it, iterated_is_design=iterate
+                        and design_table == "iterated")
+
+
+def table_design(scn: Scenario, record, table: Mapping[int, int], *, name: str,
+                 design_table: str, reference, reference_label: str,
+                 out: str | Path | None = None, figures: bool = True, bench: bool = True,
+                 t0: float | None = None, iterated_evaluation: Evaluation | None = None,
+                 iterated_is_design: bool = False) -> SensorDesign:
+    """A table over the regions of ``record.sensors`` (``record``: the projection or the
+    learning that made it, with its ``sensors`` and candidate ``modes``) turned into a
+    scored, built design: evaluation against ``reference`` (h, KL, cost, final distance),
+    minimised logic, gate counts, bench, closed-loop re-check, exports into ``out``."""
+    from ..hardware import check_hardware, design_from_policy
+
+    t0 = time.perf_counter() if t0 is None else t0
+    sensors = record.sensors
+    table = dict(table)
+    ev = evaluate(scn, RegionPolicy(sensors, table), name=name, reference=reference)
     rmap = sensed_regions(scn, sensors)
     codes = np.asarray(rmap.codes, dtype=np.int64)
     logic = design_from_policy([s.name for s in sensors], codes,
                                {int(c): int(table[int(c)]) for c in codes},
-                               [m for m in res.modes if m != 0])
+                               [m for m in record.modes if m != 0])
     recheck = closed_loop_recheck(scn, sensors, logic, ev, codes)
     hw = check_hardware(logic, bench=bench)
-    design = SensorDesign(name=name, scenario=scn, projection=res, table=table,
+    design = SensorDesign(name=name, scenario=scn, projection=record, table=table,
                           design_table=design_table, region_map=rmap, evaluation=ev,
                           logic=logic, gates=hw.gates, recheck=recheck,
-                          iterated_evaluation=ev_it, bench_passed=hw.bench_passed,
-                          reference=label, seconds=time.perf_counter() - t0, hardware=hw)
+                          iterated_evaluation=ev if iterated_is_design else iterated_evaluation,
+                          bench_passed=hw.bench_passed, reference=reference_label,
+                          seconds=time.perf_counter() - t0, hardware=hw)
     if out is not None:
         design = replace(design, files=write_design(design, out, figures=figures))
     return design
@@ -305,7 +333,8 @@ def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True
 
     out = Path(out)
     metrics = design.metrics(root=out)
-    projection = metrics.pop("projection")
+    kind = design.record_kind
+    record = metrics.pop(kind)
     # where the design was made: ``cyberfree score`` refuses another cell
     metrics |= {"scenario": design.scenario.name,
                 "scenario_fingerprint": design.scenario.fingerprint,
@@ -316,7 +345,7 @@ def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True
         # design.json and fabrication.json state these themselves
         metrics.pop(key, None)
     paths: dict[str, Path] = {}
-    paths["projection"] = write_json(out / "projection.json", projection)
+    paths[kind] = write_json(out / f"{kind}.json", record)
     if figures:
         fig = design_figure(design.scenario, design.name, design.region_map, design.table,
                             logic=design.logic, summary=_caption(design))

@@ -44,7 +44,7 @@ def worlds():
 def test_the_single_cell_passes_gymnasium_s_checker(kind, design):
     env = gymnasium.make(ENV_ID, scenario=kind, **design)
     with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", "A Box observation space (min|max)imum value")
+        warnings.filterwarnings("ignore", ".*A Box observation space (min|max)imum value")
         check_env(env.unwrapped, skip_render_check=True)
     obs, info = env.reset(seed=1)
     assert env.observation_space.contains(obs)

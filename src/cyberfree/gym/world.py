@@ -2,7 +2,7 @@
 generated step-N-lanes kernels, what the built cell observes, and which modes it may use.
 
 A :class:`CellWorld` is plain data; :meth:`CellWorld.advance` moves any number of lanes one
-step in one compiled call (:mod:`cyberfree.models.generate`, ``advance_*``), each lane at its
+step in one compiled call (:mod:`cyberfree.models.generate`, ``advance``), each lane at its
 own step of its own episode, with the noise and readings the rollout of
 :func:`cyberfree.simulate.rollout` draws there.
 """
@@ -53,7 +53,6 @@ class CellWorld:
     par: np.ndarray = field(repr=False)
     sensor_noise: float = 0.0
     draws: bool = False
-    noisy: bool = False
     stride: int = 0
     noise_seed: int = 0
     sens: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2), np.int64))
@@ -78,21 +77,21 @@ class CellWorld:
         """Every lane ``states[i]`` (in place) one step under mode ``modes[actions[i]]``,
         lane i at step ``kstep[i]`` drawing noise as ``nidx[i]``: (stage costs, dt-weighted,
         the terminal cost added on a lane's last step; codes read after the step)."""
-        scn = self.scenario
         modes = np.asarray(self.modes, np.int64)[np.asarray(actions, np.int64)]
-        name = f"advance_{'noisy' if self.noisy else 'quiet'}"
-        fn = getattr(self.kernels, name + ("_serial" if len(states) <= SERIAL_LANES else ""))
-        return fn(states, nidx, kstep, np.uint64(self.noise_seed), self.sensor_noise,
-                  self.draws, self.stride, self.steps, scn.dt, float(scn.dynamics.eps) ** 2,
-                  self.par, self.sens, self.src, self.prows, scn.goal_state, scn.Q, scn.P1,
-                  modes)
+        return self._call(states, nidx, kstep, True, modes)
 
     def read(self, states: np.ndarray, nidx: np.ndarray, kstep: np.ndarray) -> np.ndarray:
         """The codes lanes read at their steps (an episode's first reading)."""
-        return self.kernels.lane_codes(states, nidx, kstep, np.uint64(self.noise_seed),
-                                       self.sensor_noise, self.stride,
-                                       float(self.scenario.dynamics.eps) ** 2, self.par,
-                                       self.src, self.sens)
+        return self._call(states, nidx, kstep, False, np.zeros(len(states), np.int64))[1]
+
+    def _call(self, states, nidx, kstep, move, modes):
+        scn = self.scenario
+        fn = self.kernels.advance_serial if len(states) <= SERIAL_LANES \
+            else self.kernels.advance
+        return fn(states, nidx, kstep, move, np.uint64(self.noise_seed), self.sensor_noise,
+                  self.draws, self.stride, self.steps, scn.dt, float(scn.dynamics.eps) ** 2,
+                  self.par, self.sens, self.src, self.prows, scn.goal_state, scn.Q, scn.P1,
+                  modes)
 
     def observe(self, states: np.ndarray, codes: np.ndarray) -> np.ndarray:
         """What the built cell senses: region indices (n,), comparator bits (n, k), or the
@@ -174,7 +173,7 @@ def cell_world(scenario: Scenario | str = "paper",
     return CellWorld(scenario=scn, sensors=chosen, modes=tuple(int(m) for m in modes),
                      observation=kind, region_codes=codes, kernels=gk, par=par,
                      sensor_noise=float(npar[0]), draws=bool(npar[1]),
-                     noisy=bool(npar[0] > 0.0 or npar[1] != 0.0), stride=int(stride),
+                     stride=int(stride),
                      noise_seed=int(noise.seed), sens=sensor_pairs(chosen),
                      src=np.ascontiguousarray(scn.source_xy, dtype=np.float64), prows=prows)
 

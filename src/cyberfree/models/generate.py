@@ -574,44 +574,45 @@ def kernels_for(cls: type[CellModel], d: int, k: int, nsrc: int, npar: int) -> M
 
 # --- one step of N independent lanes (the Gymnasium environments, docs/rl.md) ------------
 
-def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
-             has_noise: bool, has_reading: bool) -> None:
-    """``advance_{quiet|noisy}[_serial]``: every lane one step under its given mode, its
-    stage cost (the terminal cost added on its last step) and the code it then reads.
+def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise: bool,
+             has_reading: bool) -> None:
+    """``advance`` (and ``advance_serial``, one thread for a few lanes): every lane one step
+    under its given mode, its stage cost (the terminal cost added on its last step) and the
+    code it then reads; with ``move`` false, only the code each lane reads where it is.
 
     Lane i is at step ``kstep[i]`` of an episode drawing noise as ``nidx[i]``; its draws
     and readings use the counters the rollout uses at that step, so an episode replayed
-    here is the rollout's, number for number (docs/rl.md)."""
-    name = f"advance_{'noisy' if noisy else 'quiet'}"
+    here is the rollout's, number for number (docs/rl.md). One loop serves the quiet world
+    too (no draws: what the noise adds is exactly 0.0), so a model compiles one function."""
     st = [f"S[{q}, lane]" for q in range(d)]
     s_lane = _tuple(st)
-    args = ("states, nidx, kstep, skey, sensor, draws, stride, steps, dt, eps2, par, sens, "
-            "src, prows, goal, Q, P1, diag, modes, cost, codes")
+    args = ("states, nidx, kstep, move, skey, sensor, draws, stride, steps, dt, eps2, par, "
+            "sens, src, prows, goal, Q, P1, diag, modes, cost, codes")
     scratch = "S, R, Z, Js, ld, cb, keys, ctrs"
     alloc = [f"S = np.empty(({d}, BLOCK))", f"R = np.empty(({k}, BLOCK))",
-             f"Z = np.zeros(({max(nz, 1)}, BLOCK))", "Js = np.empty(BLOCK)",
+             f"Z = np.zeros(({max(nz, 1)}, BLOCK))", "Js = np.zeros(BLOCK)",
              "ld = np.zeros((npad, BLOCK))", "cb = np.zeros(BLOCK, np.int64)",
              "keys = np.empty(BLOCK, np.uint64)", "ctrs = np.empty(BLOCK, np.uint64)"]
     head = [f"    pt = {_par_tuple('par', npar)}", "    n = states.shape[0]",
             "    skey = seed_key(nseed)", "    diag = is_diagonal(Q)",
-            "    cost = np.empty(n)", "    codes = np.empty(n, np.int64)",
+            "    cost = np.zeros(n)", "    codes = np.empty(n, np.int64)",
             "    nblocks = (n + BLOCK - 1) // BLOCK",
             "    npad = 2 * ((src.shape[0] + 1) // 2)"]
-    sig = ("(states, nidx, kstep, nseed, sensor, draws, stride, steps, dt, eps2, par, sens, "
-           "src, prows, goal, Q, P1, modes)")
-    call = f"_block_{name}({scratch}, b * BLOCK, {args.replace(' par,', ' pt,')})"
-    t(0, "@njit(cache=True, parallel=True, error_model='numpy')", f"def {name}{sig}:",
+    sig = ("(states, nidx, kstep, move, nseed, sensor, draws, stride, steps, dt, eps2, par, "
+           "sens, src, prows, goal, Q, P1, modes)")
+    call = f"_block_advance({scratch}, b * BLOCK, {args.replace(' par,', ' pt,')})"
+    t(0, "@njit(cache=True, parallel=True, error_model='numpy')", f"def advance{sig}:",
       '    """Lanes (n, d) one step each, in place; returns (stage costs, codes): blocks of',
       '    lanes over fixed chunks."""', *head,
       "    for c in prange(N_CHUNKS):", *[f"        {a}" for a in alloc],
       "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
       f"            {call}", "    return cost, codes", "", "")
-    t(0, "@njit(cache=True, error_model='numpy')", f"def {name}_serial{sig}:",
-      f'    """:func:`{name}` in one thread (a few lanes: no thread start-up)."""', *head,
+    t(0, "@njit(cache=True, error_model='numpy')", f"def advance_serial{sig}:",
+      '    """:func:`advance` in one thread (a few lanes: no thread start-up)."""', *head,
       *[f"    {a}" for a in alloc], "    for b in range(nblocks):", f"        {call}",
       "    return cost, codes", "", "")
-    t(0, "@njit(cache=True, error_model='numpy')", f"def _block_{name}({scratch}, i0, {args}):",
-      '    """One block of lanes one step."""',
+    t(0, "@njit(cache=True, error_model='numpy')", f"def _block_advance({scratch}, i0, {args}):",
+      '    """One block of lanes one step (or, not moving, its readings)."""',
       "    n = states.shape[0]", "    nsrc = src.shape[0]",
       *[f"    g{q} = goal[{q}]" for q in range(d)],
       *[f"    Qd{q} = Q[{q}, {q}]" for q in range(d)],
@@ -623,93 +624,55 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: boo
       "        ctrs[lane] = np.uint64(kstep[i] * stride)",
       "        a = np.uint32(modes[i])",
       *[f"        R[{j}, lane] = prows[a, {j}]" for j in range(k)])
-    if noisy and has_noise:
-        t(1, "if draws:", "    for lane in range(BLOCK):")
+    t(1, "if move:")
+    if has_noise:
+        t(2, "if draws:", "    for lane in range(BLOCK):")
         for p in range((nz + 1) // 2):
             ctr = "ctrs[lane]" if p == 0 else f"ctrs[lane] + np.uint64({_PAIRS_PER_STEP + p - 1})"
             a, b = 2 * p, 2 * p + 1
             if b < nz:
-                t(3, f"Z[{a}, lane], Z[{b}, lane] = normal_pair(keys[lane], {ctr})")
+                t(4, f"Z[{a}, lane], Z[{b}, lane] = normal_pair(keys[lane], {ctr})")
             else:
-                t(3, f"Z[{a}, lane] = normal_pair(keys[lane], {ctr})[0]")
+                t(4, f"Z[{a}, lane] = normal_pair(keys[lane], {ctr})[0]")
     nx = [f"x{q}" for q in range(d)]
     row = _tuple([f"R[{j}, lane]" for j in range(k)])
     e = [f"(x{q} - g{q})" for q in range(d)]
     for diag_v in (True, False):
-        t(1, f"if {'' if diag_v else 'not '}diag:", "    for lane in range(BLOCK):",
+        t(2, f"if {'' if diag_v else 'not '}diag:", "    for lane in range(BLOCK):",
           f"        {', '.join(nx)}, = model_step({s_lane}, {row}, par)")
-        if noisy and has_noise:
+        if has_noise:
             zs = _tuple([f"Z[{j}, lane]" for j in range(nz)])
-            t(3, f"w = model_noise({s_lane}, par, {zs})",
+            t(4, f"w = model_noise({s_lane}, par, {zs})",
               *[f"x{q} = x{q} + w[{q}]" for q in range(d)])
-        t(3, *[f"S[{q}, lane] = x{q}" for q in range(d)],
+        t(4, *[f"S[{q}, lane] = x{q}" for q in range(d)],
           f"Js[lane] = dt * ({_quad('Q', e, diag_v)})")
     ef = [f"(S[{q}, lane] - g{q})" for q in range(d)]
-    t(1, "for lane in range(m):  # the terminal cost on the last step, as the rollout adds it",
+    t(2, "for lane in range(m):  # the terminal cost on the last step, as the rollout adds it",
       "    i = i0 + lane",
       *[f"    states[i, {q}] = S[{q}, lane]" for q in range(d)],
       "    last = kstep[i] + 1 == steps",
-      f"    cost[i] = Js[lane] + ({_quad('P1', ef, False)}) if last else Js[lane]")
+      f"    cost[i] = Js[lane] + ({_quad('P1', ef, False)}) if last else Js[lane]",
+      "for lane in range(BLOCK):  # the reading after the step is the next step's",
+      "    ctrs[lane] += np.uint64(stride)")
     _read_all(t, 1, has_reading, st, nsrc)
-    if noisy:  # block_receptor_noise with a counter per lane (lanes at different steps)
-        t(1, "if sensor > 0.0:",
-          "    for u in range(nsrc):",
-          "        for lane in range(BLOCK):",
-          "            ld[u, lane] = fast_log(ld[u, lane])",
-          "    for p in range((nsrc + 1) // 2):",
-          "        for lane in range(BLOCK):",
-          "            z0, z1 = normal_pair(keys[lane], ctrs[lane] + np.uint64(stride + p + 1))",
-          "            ld[2 * p, lane] -= sensor * z0",
-          "            ld[2 * p + 1, lane] -= sensor * z1")
-    t(1, "block_codes(ld, sens, cb)", "for lane in range(m):", "    codes[i0 + lane] = cb[lane]")
-    t(0, "", "")
-
-
-def _lane_codes(t: _Text, d: int, nsrc: int, npar: int, has_reading: bool) -> None:
-    """``lane_codes``: the code each lane reads at its step ``kstep[i]`` (the first
-    observation of an episode), with the receptor noise the rollout draws there."""
-    st = [f"states[i0 + lane, {q}]" for q in range(d)]
-    t(0, "@njit(cache=True, error_model='numpy')",
-      "def lane_codes(states, nidx, kstep, nseed, sensor, stride, eps2, par_array, src, sens):",
-      '    """Codes (n,) of lanes (n, d) at steps ``kstep`` (noisy readings when sensor > 0)."""',
-      f"    par = {_par_tuple('par_array', npar)}",
-      "    n = states.shape[0]",
-      "    nsrc = src.shape[0]",
-      "    skey = seed_key(nseed)",
-      "    out = np.empty(n, np.int64)",
-      "    ld = np.zeros((2 * ((nsrc + 1) // 2), BLOCK))",
-      "    cb = np.empty(BLOCK, np.int64)",
-      "    keys = np.zeros(BLOCK, np.uint64)",
-      "    ctrs = np.zeros(BLOCK, np.uint64)",
-      "    for i0 in range(0, n, BLOCK):",
-      "        m = min(BLOCK, n - i0)",
-      "        for lane in range(m):",
-      "            keys[lane] = lane_key(skey, nidx[i0 + lane])",
-      "            ctrs[lane] = np.uint64(kstep[i0 + lane] * stride)")
-    _read_all(t, 2, has_reading, st, nsrc, "m")
-    t(2, "if sensor > 0.0:",
+    # block_receptor_noise with a counter per lane (lanes at different steps)
+    t(1, "if sensor > 0.0:",
       "    for u in range(nsrc):",
-      "        for lane in range(m):",
+      "        for lane in range(BLOCK):",
       "            ld[u, lane] = fast_log(ld[u, lane])",
       "    for p in range((nsrc + 1) // 2):",
-      "        for lane in range(m):",
+      "        for lane in range(BLOCK):",
       "            z0, z1 = normal_pair(keys[lane], ctrs[lane] + np.uint64(p + 1))",
       "            ld[2 * p, lane] -= sensor * z0",
       "            ld[2 * p + 1, lane] -= sensor * z1",
-      "block_codes(ld, sens, cb)",
-      "for lane in range(m):",
-      "    out[i0 + lane] = cb[lane]")
-    t(1, "return out")
+      "block_codes(ld, sens, cb)", "for lane in range(m):", "    codes[i0 + lane] = cb[lane]")
     t(0, "", "")
 
 
 def _lanes_text(cls: type[CellModel], d: int, k: int, nsrc: int, npar: int) -> str:
-    """The step-N-lanes shape (:func:`_advance`, :func:`_lane_codes`), appended to a
-    model's generated module."""
+    """The step-N-lanes shape (:func:`_advance`), appended to a model's generated module."""
     t = _Text()
     t(0, "from cyberfree.noise_kernels import _log as fast_log  # noqa: E402", "", "")
-    has_noise = getattr(cls, "noise", None) is not None
-    for noisy in (False, True):
-        _advance(t, d, k, cls.n_noise, nsrc, npar, noisy, has_noise, cls.reading is not None)
-    _lane_codes(t, d, nsrc, npar, cls.reading is not None)
+    _advance(t, d, k, cls.n_noise, nsrc, npar, getattr(cls, "noise", None) is not None,
+             cls.reading is not None)
     return t.text()

@@ -22,6 +22,7 @@ nav:
   - Method: method.md
   - Exploring a design space: explore.md
   - Write your own cell: models.md
+  - Reinforcement learning: rl.md
   - API reference:
       - Overview: api/index.md
       - Scenarios: api/scenario.md
@@ -35,6 +36,7 @@ nav:
       - Design-space exploration: api/explore.md
       - A noisy world: api/noise.md
       - Cell models: api/models.md
+      - Gymnasium environments: api/gym.md
 
 # strict builds fail on any of these: a broken link or anchor, a page missing from the nav
 validation:

@@ -161,3 +161,23 @@ def test_bad_input_in_python():
     env = CellEnv("paper", "low")
     with pytest.raises(GymInputError, match="start"):
         env.reset(options={"start": [1.0, 2.0]})
+
+
+def test_stable_baselines3_trains_on_the_vector_environment():
+    """The ``rl`` extra (PyTorch): skipped where it is not installed."""
+    sb3 = pytest.importorskip("stable_baselines3")
+    from cyberfree.gym import sb3_vec_env
+
+    scn = cf.paper_scenario().with_changes(dynamics={"tf": 0.2})  # 10-step episodes
+    env = sb3_vec_env(CellVectorEnv(4, scn, "low"))
+    env.seed(3)
+    obs = env.reset()
+    assert obs.shape == (4,)
+    finished = []
+    for _ in range(10):
+        obs, rewards, dones, infos = env.step(np.zeros(4, np.int64))
+        finished += [i for i in infos if "terminal_observation" in i]
+    assert dones.all() and len(finished) == 4 and finished[0]["TimeLimit.truncated"]
+    model = sb3.PPO("MlpPolicy", env, n_steps=16, batch_size=32, n_epochs=1, seed=0,
+                    device="cpu")
+    model.learn(total_timesteps=64)

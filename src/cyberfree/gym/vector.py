@@ -61,6 +61,7 @@ class CellVectorEnv(VectorEnv):
         self._episodes = np.zeros(n, np.int64)
         self._codes = np.zeros(n, np.int64)
         self._done = np.zeros(n, np.bool_)
+        self._ones = np.ones(n, np.bool_)
         self._started = False
 
     # -- lanes ----------------------------------------------------------------------------
@@ -83,9 +84,8 @@ class CellVectorEnv(VectorEnv):
         return self.world.observe(self._states, self._codes)
 
     def _info(self) -> dict[str, Any]:
-        ones = np.ones(self.num_envs, np.bool_)
-        return {"code": self._codes.copy(), "_code": ones, "step": self._k.copy(),
-                "_step": ones}
+        return {"code": self._codes.copy(), "_code": self._ones, "step": self._k.copy(),
+                "_step": self._ones}
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
         """Every lane (or, with ``options["reset_mask"]``, the masked lanes) starts a new
@@ -113,9 +113,9 @@ class CellVectorEnv(VectorEnv):
     def step(self, actions):
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        acts = np.asarray(actions, np.int64).reshape(-1)
-        if acts.shape != (self.num_envs,) or acts.min() < 0 \
-                or acts.max() >= len(self.world.modes):
+        acts = np.asarray(actions).reshape(-1)
+        if acts.shape != (self.num_envs,) or acts.dtype.kind not in "iu" \
+                or not (0 <= acts.min() and acts.max() < len(self.world.modes)):
             raise GymInputError(f"actions must be {self.num_envs} modes in "
                                 f"0..{len(self.world.modes) - 1}")
         mode = self.metadata["autoreset_mode"]
@@ -149,8 +149,8 @@ class CellVectorEnv(VectorEnv):
             final_obs = self._obs()
             final_info = self._info()
             self._restart(lanes)
-            info = {**self._info(), "final_obs": final_obs, "_final_obs": truncated.copy(),
-                    "final_info": final_info, "_final_info": truncated.copy()}
+            info = {**self._info(), "final_obs": final_obs, "_final_obs": truncated,
+                    "final_info": final_info, "_final_info": truncated}
             return self._obs(), rewards, terminated, truncated, info
         return self._obs(), rewards, terminated, truncated, self._info()
 

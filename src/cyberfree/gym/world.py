@@ -26,8 +26,11 @@ __all__ = ["OBSERVATIONS", "SERIAL_LANES", "CellWorld", "GymInputError", "cell_w
 
 #: observation kinds: the design's region (``regions``) or its comparator bits (``bits``)
 OBSERVATIONS = ("regions", "bits")
-#: up to this many lanes step in one thread (no thread start-up for a single cell)
-SERIAL_LANES = 512
+#: up to this many lanes step in one thread: a parallel call starts its threads at every
+#: step, which on a shared 2-core machine costs more than it saves (benchmarks/README.md)
+SERIAL_LANES = 1 << 17
+#: region observations look codes up in a table up to this many sensors (else a search)
+_LUT_SENSORS = 16
 
 
 class GymInputError(ValueError):
@@ -58,11 +61,15 @@ class CellWorld:
     sens: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2), np.int64))
     src: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2)))
     prows: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((1, 1)))
+    mode_array: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(1, np.int64))
+    lookup: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, np.int64))
+    #: the scenario's step, goal and weights, read once (the scenario derives them per read)
+    kernel_args: tuple = field(repr=False, default=())
 
     @property
     def steps(self) -> int:
         """Steps of an episode, tf/dt."""
-        return self.scenario.steps
+        return self.kernel_args[4]
 
     @property
     def dim(self) -> int:
@@ -77,21 +84,18 @@ class CellWorld:
         """Every lane ``states[i]`` (in place) one step under mode ``modes[actions[i]]``,
         lane i at step ``kstep[i]`` drawing noise as ``nidx[i]``: (stage costs, dt-weighted,
         the terminal cost added on a lane's last step; codes read after the step)."""
-        modes = np.asarray(self.modes, np.int64)[np.asarray(actions, np.int64)]
-        return self._call(states, nidx, kstep, True, modes)
+        return self._call(states, nidx, kstep, True, self.mode_array[actions])
 
     def read(self, states: np.ndarray, nidx: np.ndarray, kstep: np.ndarray) -> np.ndarray:
         """The codes lanes read at their steps (an episode's first reading)."""
         return self._call(states, nidx, kstep, False, np.zeros(len(states), np.int64))[1]
 
     def _call(self, states, nidx, kstep, move, modes):
-        scn = self.scenario
         fn = self.kernels.advance_serial if len(states) <= SERIAL_LANES \
             else self.kernels.advance
-        return fn(states, nidx, kstep, move, np.uint64(self.noise_seed), self.sensor_noise,
-                  self.draws, self.stride, self.steps, scn.dt, float(scn.dynamics.eps) ** 2,
-                  self.par, self.sens, self.src, self.prows, scn.goal_state, scn.Q, scn.P1,
-                  modes)
+        seed, sensor, draws, stride, steps, dt, eps2, goal, Q, P1 = self.kernel_args
+        return fn(states, nidx, kstep, move, seed, sensor, draws, stride, steps, dt, eps2,
+                  self.par, self.sens, self.src, self.prows, goal, Q, P1, modes)
 
     def observe(self, states: np.ndarray, codes: np.ndarray) -> np.ndarray:
         """What the built cell senses: region indices (n,), comparator bits (n, k), or the
@@ -100,6 +104,8 @@ class CellWorld:
             return states.copy()
         if self.observation == "bits":
             return ((codes[:, None] >> np.arange(len(self.sensors))) & 1).astype(np.int8)
+        if len(self.lookup):
+            return self.lookup[codes]
         return region_index(self.region_codes, codes)
 
     def info_map(self) -> dict:
@@ -170,7 +176,17 @@ def cell_world(scenario: Scenario | str = "paper",
     from ..models.generate import kernels_for
 
     gk = kernels_for(type(cell), cell.dim, acts.shape[1], scn.n_sources, len(par))
+    lookup = np.zeros(0, np.int64)
+    if 0 < len(chosen) <= _LUT_SENSORS:
+        lookup = region_index(codes, np.arange(1 << len(chosen), dtype=np.int64))
     return CellWorld(scenario=scn, sensors=chosen, modes=tuple(int(m) for m in modes),
+                     mode_array=np.asarray(modes, np.int64), lookup=lookup,
+                     kernel_args=(np.uint64(noise.seed), float(npar[0]), bool(npar[1]),
+                                  int(stride), int(scn.steps), float(scn.dt),
+                                  float(scn.dynamics.eps) ** 2,
+                                  np.ascontiguousarray(scn.goal_state, dtype=np.float64),
+                                  np.ascontiguousarray(scn.Q, dtype=np.float64),
+                                  np.ascontiguousarray(scn.P1, dtype=np.float64)),
                      observation=kind, region_codes=codes, kernels=gk, par=par,
                      sensor_noise=float(npar[0]), draws=bool(npar[1]),
                      stride=int(stride),

@@ -1,5 +1,5 @@
 """A learned baseline: a design's table by tabular Q-learning on the vector environment
-(docs/rl.md; docs/method.md § Learned tables).
+(docs/rl.md; docs/method.md §16).
 
 The cell observes its region (:class:`~cyberfree.gym.CellVectorEnv`, ``regions``); the
 learner keeps Q(region, action), acts ε-greedily with draws from its own seeded generator,

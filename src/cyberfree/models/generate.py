@@ -104,6 +104,18 @@ def _read_all(t: _Text, indent: int, has_reading: bool, st: list[str], nsrc: int
       *[f"    ld[{u}, lane] = {_reading_expr(has_reading, st, str(u))}" for u in range(nsrc)])
 
 
+def _draw_lines(t: _Text, indent: int, nz: int, ctr0: str) -> None:
+    """A lane's ``nz`` normal draws of a step into ``Z``: pair 0 at counter ``ctr0``, the
+    third and later draws past the receptor noises' pairs."""
+    for p in range((nz + 1) // 2):
+        ctr = ctr0 if p == 0 else f"{ctr0} + np.uint64({_PAIRS_PER_STEP + p - 1})"
+        a, b = 2 * p, 2 * p + 1
+        if b < nz:
+            t(indent, f"Z[{a}, lane], Z[{b}, lane] = normal_pair(keys[lane], {ctr})")
+        else:
+            t(indent, f"Z[{a}, lane] = normal_pair(keys[lane], {ctr})[0]")
+
+
 def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: str,
              noisy: bool, has_noise: bool, has_reading: bool) -> None:
     """One rollout: policy ``raster`` | ``region`` | ``mpc``, quiet or noisy world."""
@@ -231,13 +243,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     if noisy and has_noise:
         t(4, "if draws:",
           "    for lane in range(BLOCK):")
-        for p in range((nz + 1) // 2):
-            ctr = "ctr" if p == 0 else f"ctr + np.uint64({_PAIRS_PER_STEP + p - 1})"
-            a, b = 2 * p, 2 * p + 1
-            if b < nz:
-                t(6, f"Z[{a}, lane], Z[{b}, lane] = normal_pair(keys[lane], {ctr})")
-            else:
-                t(6, f"Z[{a}, lane] = normal_pair(keys[lane], {ctr})[0]")
+        _draw_lines(t, 6, nz, "ctr")
     nx = [f"x{q}" for q in range(d)]
     row = _tuple([f"R[{j}, lane]" for j in range(k)])
     e = [f"(x{q} - g{q})" for q in range(d)]
@@ -627,13 +633,7 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise:
     t(1, "if move:")
     if has_noise:
         t(2, "if draws:", "    for lane in range(BLOCK):")
-        for p in range((nz + 1) // 2):
-            ctr = "ctrs[lane]" if p == 0 else f"ctrs[lane] + np.uint64({_PAIRS_PER_STEP + p - 1})"
-            a, b = 2 * p, 2 * p + 1
-            if b < nz:
-                t(4, f"Z[{a}, lane], Z[{b}, lane] = normal_pair(keys[lane], {ctr})")
-            else:
-                t(4, f"Z[{a}, lane] = normal_pair(keys[lane], {ctr})[0]")
+        _draw_lines(t, 4, nz, "ctrs[lane]")
     nx = [f"x{q}" for q in range(d)]
     row = _tuple([f"R[{j}, lane]" for j in range(k)])
     e = [f"(x{q} - g{q})" for q in range(d)]

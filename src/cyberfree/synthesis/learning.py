@@ -20,6 +20,7 @@ from ..gym import CellVectorEnv, cell_world
 from ..policies import RegionPolicy
 from ..scenario import Scenario
 from ..sensors import Comparator
+from .projection import RegionTable
 
 __all__ = ["LearningResult", "learn_table"]
 
@@ -28,7 +29,7 @@ LEARN_LANES = 100
 
 
 @dataclass(frozen=True, eq=False)
-class LearningResult:
+class LearningResult(RegionTable):
     """What Q-learning found: the table (region code → mode over D), Q and its visits
     (one row per region, the last for codes outside them), and how it was learned."""
 
@@ -45,14 +46,6 @@ class LearningResult:
     epsilon_end: float
     steps: int
     mean_return_last: float
-
-    @property
-    def sensor_names(self) -> tuple[str, ...]:
-        return tuple(s.name for s in self.sensors)
-
-    @property
-    def n_regions(self) -> int:
-        return int(self.codes.shape[0])
 
     @property
     def rollouts(self) -> int:

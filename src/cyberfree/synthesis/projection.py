@@ -38,7 +38,7 @@ from ..sensors import (
 )
 from ..simulate import RolloutResult, rollout
 
-__all__ = ["ProjectionResult", "project", "candidate_modes", "stratified_starts",
+__all__ = ["ProjectionResult", "RegionTable", "project", "candidate_modes", "stratified_starts",
            "projection_costs", "mode_rollouts"]
 
 
@@ -48,8 +48,24 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
     return out
 
 
+class RegionTable:
+    """What a table over the regions of its ``sensors`` (region ``codes``) says of itself:
+    a projection's (:class:`ProjectionResult`) or a learned one's."""
+
+    sensors: tuple[Comparator, ...]
+    codes: np.ndarray
+
+    @property
+    def sensor_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.sensors)
+
+    @property
+    def n_regions(self) -> int:
+        return int(self.codes.shape[0])
+
+
 @dataclass(frozen=True, eq=False)
-class ProjectionResult:
+class ProjectionResult(RegionTable):
     """What Algorithm 2 found (docs/method.md §8). Arrays are read-only; equality is identity.
 
     ``codes`` are the regions (occurring codes of ``sensors`` in D, sorted); ``cost[k, m]`` is
@@ -92,14 +108,6 @@ class ProjectionResult:
     def one_pass(self) -> Mapping[int, int]:
         """The paper's single-pass table (round 1)."""
         return self.history[0]
-
-    @property
-    def sensor_names(self) -> tuple[str, ...]:
-        return tuple(s.name for s in self.sensors)
-
-    @property
-    def n_regions(self) -> int:
-        return int(self.codes.shape[0])
 
     def best_cost(self) -> np.ndarray:
         """Mean cost of each region's chosen mode (last round)."""

@@ -258,6 +258,16 @@ BROKEN = [
       "--out", "{out}"], "not a policy file"),
     (["design", "project-sensors", "--sensors", "low", "--out", "{file}"], "is a file"),
     (["design", "project-sensors", "--sensors", "low", "--scenario", "{bad}"], "cost.Q"),
+    # design learn
+    (["design", "learn"], "Missing option '--sensors'"),
+    (["design", "learn", "--sensors", "1/9", "--out", "{out}"], "unknown source"),
+    (["design", "learn", "--sensors", "low", "--memory-bits", "2", "--out", "{out}"],
+     "not yet available"),
+    (["design", "learn", "--sensors", "low", "--actuators", "8", "--out", "{out}"],
+     "--actuators"),
+    (["design", "learn", "--sensors", "low", "--episodes", "0", "--out", "{out}"],
+     "--episodes"),
+    (["design", "learn", "--sensors", "low", "--out", "{file}"], "is a file"),
     # design sensing-first
     (["design", "sensing-first", "--actuators", "1,9", "--out", "{out}"], "--actuators"),
     (["design", "sensing-first", "--actuators", "", "--out", "{out}"], "--actuators"),

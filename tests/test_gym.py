@@ -1,6 +1,7 @@
 """cyberfree.gym (docs/rl.md): the environments pass Gymnasium's checker, replay a design's
 table to the returns of its score (quiet and noisy, paper cell and Janus, single and vector),
-``design learn`` end to end, and bad input as one line."""
+``design learn`` end to end (its bad invocations: tests/test_bad_input.py), and bad input
+from Python."""
 
 from __future__ import annotations
 
@@ -135,20 +136,6 @@ def test_design_learn_end_to_end(tmp_path, worlds):
                                        str(tmp_path / "small.toml"), "--json"])
     assert scored.exit_code == 0, scored.output
     assert json.loads(scored.output)["mean_cost"] == pytest.approx(data["mean_cost"])
-
-
-@pytest.mark.parametrize("args, fragment", [
-    (["--sensors", "1/9"], "source"),
-    (["--sensors", "low", "--memory-bits", "2"], "memory-bits must be 0"),
-    (["--sensors", "low", "--actuators", "8"], "--actuators"),
-    (["--sensors", "low", "--episodes", "0"], "--episodes"),
-])
-def test_bad_input_is_one_line_and_exit_2(tmp_path, args, fragment):
-    res = CliRunner().invoke(main, ["design", "learn", *args, "--out", str(tmp_path / "o")])
-    assert res.exit_code == 2
-    lines = res.output.strip().splitlines()
-    assert len(lines) == 1 and fragment in lines[0]
-    assert not (tmp_path / "o").exists()
 
 
 def test_bad_input_in_python():

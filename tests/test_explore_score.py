@@ -54,7 +54,7 @@ def test_entropy_from_counts_matches_transition_entropy():
 def test_sparse_lookups_and_the_slow_path_give_the_same_rows(inputs, monkeypatch, lookup):
     """Regions found by hashing (as for more than 16 sensors) and transition slots that run
     out (the kernel runs again with more) give the rows of the direct lookup, bit for bit."""
-    import cyberfree.sweep_kernels as sk
+    import cyberfree.code_index as sk
 
     masks = [1000, 1023]  # 1000: a cell leaves D onto a code that is no region
     expected = score_chunk(inputs, masks)

@@ -39,7 +39,6 @@ from .kernels import (
     _bin,
     _choose,
     _finish_lanes,
-    _fsign,
     _is_diagonal,
     _lane_step,
     _quad,
@@ -48,7 +47,6 @@ from .kernels import (
     _retire_arrived,
     _step,
 )
-from .sweep_kernels import _block_codes, _count_pair, _node
 from .vmath import sqrt
 
 #: normal pairs reserved per (trajectory, step): diffusion, then ceil(MAX_SOURCES / 2)
@@ -467,119 +465,3 @@ def rollout_noisy(starts, nidx, nseed, npar, ipar, fpar, raster, rbox, sens, tab
             _finish_lanes(cost, final, taken, i0, m, xs, ys, vxs, vys, Js, live, done_at,
                           goalmode, steps, fpar, goal, P1)
     return cost, final, taken
-
-
-
-@njit(cache=True, parallel=True, error_model="numpy")
-def score_tables_noisy(starts, nseed, npar, sens, modes, direct, node_keys, node_vals,
-                       node_shift, n_slots, src, pacts, steps, dt, eps, vmax, goal, Q, P1,
-                       hbox, gx, gy):
-    """:func:`cyberfree.sweep_kernels.score_tables` in the noisy world (same results).
-
-    Trajectory i draws as start index i (the evaluation's), so every table meets the same
-    noise and each equals :func:`rollout_noisy` of its design bit for bit. The cell acts on
-    its noisy code (a code that is no region of D gets column R, σ0); the transition counts
-    and histogram record the regions actually visited (noiseless codes of the positions), as
-    :func:`cyberfree.metrics.evaluate` does. ``pacts``: the actuators as the world applies them.
-    """
-    n = starts.shape[0]
-    n_tab = modes.shape[0]
-    n_nodes = modes.shape[1] - 1
-    eps2 = eps * eps
-    sigma = npar[N_SIGMA]
-    s = npar[N_SENSOR]
-    g0, g1, g2, g3 = goal[0], goal[1], goal[2], goal[3]
-    k_bits = sens.shape[0]
-    pair_shift = 64 - int(np.log2(n_slots))
-    cost = np.empty((n_tab, n))
-    final = np.empty((n_tab, n, 2))
-    hist = np.zeros((n_tab, gx, gy), np.int64)
-    pair_keys = np.full((n_tab, n_slots), -1, np.int64)
-    pair_counts = np.zeros((n_tab, n_slots), np.int64)
-    full = np.zeros(n_tab, np.bool_)
-    skey = seed_key(nseed)
-    nblocks = (n + BLOCK - 1) // BLOCK
-    for t in prange(n_tab):
-        table = modes[t]
-        keys_t = pair_keys[t]
-        counts_t = pair_counts[t]
-        xs = np.empty(BLOCK)
-        ys = np.empty(BLOCK)
-        vxs = np.empty(BLOCK)
-        vys = np.empty(BLOCK)
-        Js = np.empty(BLOCK)
-        tx = np.empty(BLOCK)
-        ty = np.empty(BLOCK)
-        tw = np.empty(BLOCK)
-        keys = np.empty(BLOCK, np.uint64)
-        codes = np.empty(BLOCK, np.int64)
-        read = np.empty(BLOCK, np.int64)
-        prev = np.empty(BLOCK, np.int64)
-        act = np.empty(BLOCK, np.int64)
-        d2 = np.empty((src.shape[0], BLOCK))
-        ld = np.zeros((padded_rows(src.shape[0]), BLOCK))
-        for b in range(nblocks):
-            i0 = b * BLOCK
-            m = min(BLOCK, n - i0)
-            for lane in range(BLOCK):
-                s0 = i0 + lane if lane < m else i0
-                xs[lane] = starts[s0, 0]
-                ys[lane] = starts[s0, 1]
-                vxs[lane] = starts[s0, 2]
-                vys[lane] = starts[s0, 3]
-                Js[lane] = 0.0
-                keys[lane] = lane_key(skey, s0)
-            _block_codes(xs, ys, src, sens, eps2, d2, codes)
-            for lane in range(m):
-                prev[lane] = codes[lane]
-                fx = min(max((xs[lane] - hbox[0]) * hbox[2], 0.0), gx - 1.0)
-                fy = min(max((ys[lane] - hbox[1]) * hbox[3], 0.0), gy - 1.0)
-                hist[t, int(fx), int(fy)] += 1
-            for k in range(steps):
-                ctr = np.uint64(k) * np.uint64(PAIRS_PER_STEP)
-                if s > 0.0:
-                    block_logd(xs, ys, src, eps2, keys, ctr, s, ld)
-                    block_codes(ld, sens, read)
-                else:
-                    for lane in range(BLOCK):
-                        read[lane] = codes[lane]
-                for lane in range(BLOCK):
-                    act[lane] = table[_node(read[lane], direct, node_keys, node_vals,
-                                            node_shift, n_nodes)]
-                for lane in range(BLOCK):
-                    a = act[lane]
-                    tx[lane] = pacts[a, 0]
-                    ty[lane] = pacts[a, 1]
-                    tw[lane] = pacts[a, 2]
-                for lane in range(BLOCK):
-                    x = xs[lane]
-                    y = ys[lane]
-                    dx = tx[lane] - x
-                    dy = ty[lane] - y
-                    inv = tw[lane] / max(dx * dx + dy * dy, eps2)
-                    x, y, vx, vy = _step(x, y, vxs[lane], vys[lane], inv * _fsign(dx),
-                                         inv * _fsign(dy), dt, vmax)
-                    xs[lane] = x
-                    ys[lane] = y
-                    vxs[lane] = vx
-                    vys[lane] = vy
-                if sigma > 0.0:
-                    block_diffuse(xs, ys, keys, ctr, sigma)
-                for lane in range(BLOCK):
-                    Js[lane] += dt * _quad(Q, xs[lane] - g0, ys[lane] - g1, vxs[lane] - g2,
-                                           vys[lane] - g3)
-                _block_codes(xs, ys, src, sens, eps2, d2, codes)
-                for lane in range(m):
-                    if not _count_pair(keys_t, counts_t, (prev[lane] << k_bits) | codes[lane],
-                                       pair_shift):
-                        full[t] = True
-                    prev[lane] = codes[lane]
-                    fx = min(max((xs[lane] - hbox[0]) * hbox[2], 0.0), gx - 1.0)
-                    fy = min(max((ys[lane] - hbox[1]) * hbox[3], 0.0), gy - 1.0)
-                    hist[t, int(fx), int(fy)] += 1
-            for lane in range(m):
-                cost[t, i0 + lane] = Js[lane] + _quad(P1, xs[lane] - g0, ys[lane] - g1,
-                                                      vxs[lane] - g2, vys[lane] - g3)
-                final[t, i0 + lane, 0] = xs[lane]
-                final[t, i0 + lane, 1] = ys[lane]
-    return cost, final, hist, pair_keys, pair_counts, full

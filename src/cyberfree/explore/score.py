@@ -5,11 +5,9 @@ the actuator library as a candidate; in a one-pass projection a region's mean co
 mode does not depend on the other candidates, so each actuator subset's table is the
 argmin over the columns of its own modes (ties to the lowest mode, as
 :func:`~cyberfree.synthesis.projection.project` breaks them). The distinct tables of a
-sensor set then run on the evaluation starts: for the paper's cell in one compiled call
-(:func:`cyberfree.sweep_kernels.score_tables`), for any other cell model one generated
-rollout per table that records the region code at every state. Either way the scores
-equal those of :func:`cyberfree.metrics.evaluate` on the same design, bit for bit
-(docs/explore.md).
+sensor set then run on the evaluation starts in one call of the cell model's generated
+table-scoring loop (docs/models.md §2), whose scores equal those of
+:func:`cyberfree.metrics.evaluate` on the same design, bit for bit (docs/explore.md).
 """
 
 from __future__ import annotations
@@ -19,11 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..metrics import Reference, kl_divergence, transition_entropy
-from ..models.point import PointCell
-from ..policies import RasterPolicy, RegionPolicy, mode_actuators
+from ..metrics import Reference, kl_divergence
+from ..policies import RasterPolicy, mode_actuators
 from ..scenario import Scenario
-from ..sensors import Comparator, sensed_codes, sensed_regions, sensor_pairs
+from ..sensors import Comparator, sensed_regions, sensor_pairs
 from ..simulate import initial_conditions
 from ..synthesis.projection import candidate_modes, projection_costs, stratified_starts
 from .space import DesignSpace
@@ -121,8 +118,7 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
                   vectors: Sequence[np.ndarray], starts: np.ndarray | None = None
                   ) -> list[ScoredTable]:
     """Closed-loop scores of region tables (one mode per code of ``codes``) over the
-    inputs' evaluation starts: the paper's cell in one compiled call, another cell model
-    one generated rollout per table."""
+    inputs' evaluation starts, in one compiled call."""
     scn = inputs.scenario
     sensors = tuple(sensors)
     starts = inputs.starts if starts is None else starts
@@ -130,10 +126,7 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
     (x0, x1), (y0, y1) = scn.bounds
     hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
     tables = [{int(c): int(m) for c, m in zip(codes, vec, strict=True)} for vec in vectors]
-    if isinstance(scn.cell_model, PointCell):
-        runs = _point_runs(scn, sensors, codes, vectors, starts, hbox)
-    else:
-        runs = [_model_run(scn, sensors, table, starts, hbox) for table in tables]
+    runs = _table_runs(scn, sensors, codes, vectors, starts, hbox)
     goal = scn.goal_state[:2]
     alpha = scn.montecarlo.kl_alpha
     n = len(starts)
@@ -152,43 +145,18 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
 _Run = tuple[float, np.ndarray, np.ndarray, np.ndarray]
 
 
-def _model_run(scn: Scenario, sensors: tuple[Comparator, ...], table: dict[int, int],
-               starts: np.ndarray, hbox: np.ndarray) -> _Run:
-    """One region table of a cell model other than the paper's, as
-    :func:`cyberfree.metrics.evaluate` runs it (the same kernel, starts and noise), with
-    the region code of every state recorded by the kernel instead of whole trajectories.
-    With receptor noise the policy reads noisy codes, and the FSM's transitions are those
-    of the regions visited: then the trajectories are recorded and their states' noiseless
-    codes taken."""
-    from .. import kernels as K
-    from ..noise import noise_of
-    from ..simulate import _model_rollout, kernel_args
-
-    plan = RegionPolicy(sensors, table).plan(scn)
-    n, d, steps = len(starts), scn.cell_model.dim, scn.steps
-    gx, gy = scn.montecarlo.kl_grid
-    hist = np.zeros((K.N_CHUNKS, gx, gy), np.int64)
-    noisy_codes = noise_of(scn).sensor > 0.0
-    traj = np.empty((n, steps + 1, d) if noisy_codes else (0, 1, d))
-    traj_act = np.empty((n, steps) if noisy_codes else (0, 1), np.int32)
-    codes = np.zeros((0, 1) if noisy_codes else (n, steps + 1), np.int64)
-    cost, final, _ = _model_rollout(
-        scn, plan, np.ascontiguousarray(starts), kernel_args(scn, plan), np.zeros((0, 2), np.int64),
-        np.ascontiguousarray(plan.acts), np.full(n, -1, np.int32), hbox, hist, traj, traj_act,
-        0, None, codes=codes)
-    if noisy_codes:
-        codes = sensed_codes(traj, scn, sensors)
-    return transition_entropy(codes).nats, cost, final, hist.sum(axis=0)
-
-
-def _point_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarray,
+def _table_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarray,
                 vectors: Sequence[np.ndarray], starts: np.ndarray, hbox: np.ndarray
                 ) -> list[_Run]:
-    """The paper's cell: every table of a sensor set in one call of the sweep kernel."""
-    from ..noise import noise_of, physical_actuators
-    from ..noise_kernels import score_tables_noisy
-    from ..sweep_kernels import pair_slots, region_index, score_tables
+    """Every table of a sensor set in one call of the cell model's generated scoring loop,
+    with the noise of the scenario's world; trajectory i draws its noise as start i, as
+    :func:`cyberfree.metrics.evaluate` draws it."""
+    from ..code_index import pair_slots, region_index
+    from ..models.generate import kernels_for
+    from ..noise import noise_of
+    from ..simulate import model_noise
 
+    cell = scn.cell_model
     k = len(sensors)
     n_nodes = len(codes)
     modes = np.zeros((len(vectors), n_nodes + 1), np.int64)  # last column: off-D codes, σ0
@@ -196,24 +164,22 @@ def _point_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarra
         modes[t, :n_nodes] = vec
     direct, node_keys, node_vals, node_shift = region_index(codes, k)
     gx, gy = scn.montecarlo.kl_grid
-    slots = pair_slots(n_nodes)
     noise = noise_of(scn)
+    par, npar, stride = model_noise(scn)
+    acts = mode_actuators(scn)
+    prows = np.ascontiguousarray(cell.broken_rows(scn, acts, noise.fail) if noise.fail else acts)
+    gk = kernels_for(type(cell), cell.dim, acts.shape[1], scn.n_sources, len(par))
+    noisy = npar[0] > 0.0 or npar[1] != 0.0
+    fn = gk.score_tables_noisy if noisy else gk.score_tables_quiet
+    nidx = np.arange(len(starts), dtype=np.int64)
+    slots = pair_slots(n_nodes)
     while True:  # more distinct transitions than slots (rare): again with four times as many
-        if noise.quiet:
-            cost, final, hist, pair_keys, pair_counts, full = score_tables(
-                starts, sensor_pairs(sensors), modes, direct, node_keys, node_vals,
-                node_shift, slots, np.ascontiguousarray(scn.source_xy), mode_actuators(scn),
-                scn.steps, scn.dt, scn.dynamics.eps, scn.dynamics.vmax, scn.goal_state,
-                scn.Q, scn.P1, hbox, gx, gy)
-        else:  # the noisy world (docs/explore.md): the same scores under the scenario's noise
-            cost, final, hist, pair_keys, pair_counts, full = score_tables_noisy(
-                starts, np.uint64(noise.seed), np.array([noise.step_sigma(scn.dt),
-                                                         noise.sensor]),
-                sensor_pairs(sensors), modes, direct, node_keys, node_vals, node_shift,
-                slots, np.ascontiguousarray(scn.source_xy),
-                physical_actuators(scn, mode_actuators(scn), noise.fail), scn.steps, scn.dt,
-                scn.dynamics.eps, scn.dynamics.vmax, scn.goal_state, scn.Q, scn.P1, hbox,
-                gx, gy)
+        cost, final, hist, pair_keys, pair_counts, full = fn(
+            np.ascontiguousarray(starts), nidx, np.uint64(noise.seed), float(npar[0]),
+            bool(npar[1]), stride, scn.steps, scn.dt, scn.dynamics.eps ** 2, par,
+            sensor_pairs(sensors), modes, direct, node_keys, node_vals, node_shift, slots,
+            np.ascontiguousarray(scn.source_xy), prows, np.ascontiguousarray(scn.goal_state),
+            np.ascontiguousarray(scn.Q), np.ascontiguousarray(scn.P1), hbox, gx, gy)
         if not full.any():
             break
         slots *= 4
@@ -266,31 +232,10 @@ def _failure_costs(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np
                    vectors: Sequence[np.ndarray], starts: np.ndarray
                    ) -> dict[tuple[int, int], float]:
     """(table index, actuator) → mean cost with that actuator broken, for every actuator a
-    table uses (the actuators of its modes)."""
-    if not isinstance(inputs.scenario.cell_model, PointCell):
-        return _model_failure_costs(inputs, sensors, codes, vectors, starts)
-    # the paper's cell: a broken source exerts no force, as σ0 does, so the table with its
-    # mode replaced by σ0 gives the same trajectories; distinct tables run in one call
-    keys: list[tuple[int, int]] = []
-    index: dict[bytes, int] = {}
-    tables: list[np.ndarray] = []
-    for t, vec in enumerate(vectors):
-        for a in sorted(set(vec.tolist()) - {0}):
-            v = np.where(vec == a, 0, vec)
-            index.setdefault(v.tobytes(), len(tables))
-            if len(tables) < len(index):
-                tables.append(v)
-            keys.append((t, a, index[v.tobytes()]))
-    scored = score_vectors(inputs, sensors, codes, tables, starts) if tables else []
-    return {(t, a): scored[k].mean_cost for t, a, k in keys}
-
-
-def _model_failure_costs(inputs: SweepInputs, sensors: Sequence[Comparator],
-                         codes: np.ndarray, vectors: Sequence[np.ndarray], starts: np.ndarray
-                         ) -> dict[tuple[int, int], float]:
-    """A cell model's failures as its world applies them (``noise.fail``, the model's
-    ``broken_rows``): a Janus swimmer without torque still runs when told to turn, without
-    propulsion it turns in place. Each table is scored once per actuator its modes use."""
+    table uses (the actuators of its modes), as the model's world applies a failure
+    (``noise.fail``, the model's ``broken_rows``): a broken source of the paper's cell exerts
+    no force, a Janus swimmer without torque still runs when told to turn. Each table is
+    scored once per actuator its modes use."""
     from dataclasses import replace
 
     from ..noise import noise_of, with_noise

@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from ..code_index import MAX_PAIR_SENSORS
 from ..scenario import Scenario
 from ..sensors import Comparator, SensorError, equivalence_classes
 
@@ -169,9 +170,14 @@ def design_space(scn: Scenario, sensors: str | Sequence[str] | None = None,
     for name, value in (("--max-sensors", max_sensors), ("--max-actuators", max_actuators)):
         if value is not None and value < 1:
             raise SensorError(f"{name} must be at least 1; got {value}")
+    most = len(lib_s) if max_sensors is None else min(max_sensors, len(lib_s))
+    if most > MAX_PAIR_SENSORS:
+        raise SensorError(f"--max-sensors: a design is scored with at most {MAX_PAIR_SENSORS} "
+                          f"sensors (its transitions are keyed by a code pair in 64 bits); "
+                          f"the library has {len(lib_s)}: give --max-sensors "
+                          f"{MAX_PAIR_SENSORS} or fewer")
     cell = scn.cell_model
-    return DesignSpace(lib_s, lib_a,
-                       len(lib_s) if max_sensors is None else min(max_sensors, len(lib_s)),
+    return DesignSpace(lib_s, lib_a, most,
                        len(lib_a) if max_actuators is None else min(max_actuators, len(lib_a)),
                        tuple(cell.actuator_labels(scn)),
                        tuple(frozenset(u) for u in cell.mode_uses(scn)))

@@ -87,21 +87,29 @@ class _Text:
         return "\n".join(self.lines) + "\n"
 
 
-def _reading_expr(has_reading: bool, st: list[str], u: str = "u") -> str:
+def _reading_expr(has_reading: bool, st: list[str], u: str = "u", sx: str = "",
+                  sy: str = "") -> str:
     """Source u's reading at the state with coordinates ``st`` (lower reads stronger): the
-    model's, or ``max(r², ε²)`` at the position."""
+    model's, or ``max(r², ε²)`` at the position; the source at (sx, sy), ``src[u]`` unless
+    given."""
+    sx = sx or f"src[{u}, 0]"
+    sy = sy or f"src[{u}, 1]"
     if has_reading:
-        return f"model_reading({_tuple(st)}, src[{u}, 0], src[{u}, 1], par, eps2)"
-    return f"max(({st[0]} - src[{u}, 0]) ** 2 + ({st[1]} - src[{u}, 1]) ** 2, eps2)"
+        return f"model_reading({_tuple(st)}, {sx}, {sy}, par, eps2)"
+    return f"max(({st[0]} - {sx}) ** 2 + ({st[1]} - {sy}) ** 2, eps2)"
 
 
 def _read_all(t: _Text, indent: int, has_reading: bool, st: list[str], nsrc: int,
               lanes: str = "BLOCK") -> None:
     """Every source's reading of every lane into ``ld``: one lane loop with the sources
     unrolled, so what a model's reading computes from the state alone (the Janus cap's
-    sine and cosine of the heading) is computed once per lane, not once per source."""
+    sine and cosine of the heading) is computed once per lane, not once per source. The
+    source positions are scalars first (an array read in the loop may alias its stores,
+    which keeps it scalar)."""
+    t(indent, *[f"sx{u}, sy{u} = src[{u}, 0], src[{u}, 1]" for u in range(nsrc)])
     t(indent, f"for lane in range({lanes}):",
-      *[f"    ld[{u}, lane] = {_reading_expr(has_reading, st, str(u))}" for u in range(nsrc)])
+      *[f"    ld[{u}, lane] = {_reading_expr(has_reading, st, str(u), f'sx{u}', f'sy{u}')}"
+        for u in range(nsrc)])
 
 
 def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: str,
@@ -430,6 +438,170 @@ def _state_codes(t: _Text, d: int, nsrc: int, npar: int, has_reading: bool) -> N
     t(1, "return out")
     t(0, "", "")
 
+def _bins(t: _Text, indent: int) -> None:
+    """Count every real lane's position in the flat occupancy histogram: the bins in a
+    vector loop, then the scatter (the clamp of every histogram)."""
+    t(indent, "for lane in range(BLOCK):",
+      "    fx = min(max((S[0, lane] - hx) * hsx, 0.0), gxm1)",
+      "    fy = min(max((S[1, lane] - hy) * hsy, 0.0), gym1)",
+      "    hb[lane] = np.int64(fx) * gy + np.int64(fy)",
+      "for lane in range(m):",
+      "    hist[hb[lane]] += 1")
+
+
+def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
+           has_noise: bool, has_reading: bool) -> None:
+    """Table scoring (the explore sweep's inner loop): every region table of one sensor set
+    from the same starts, each table's cost, final state, occupancy histogram and region
+    transitions (hashed code pairs), tables in parallel."""
+    name = f"score_tables_{'noisy' if noisy else 'quiet'}"
+    st = [f"S[{q}, lane]" for q in range(d)]
+    s_lane = _tuple(st)
+    row = _tuple([f"R[{j}, lane]" for j in range(k)])
+    e = [f"(x{q} - g{q})" for q in range(d)]
+    nx = [f"x{q}" for q in range(d)]
+    t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
+      f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, dt, eps2, par_array,",
+      "        sens, modes, direct, node_keys, node_vals, node_shift, n_slots, src, prows,",
+      "        goal, Q, P1, hbox, gx, gy):",
+      '    """Fixed-horizon rollouts of every table of ``modes`` (T, R + 1: the mode of each',
+      "    region of D, column R for codes that are no region of D) from ``starts``; the cell",
+      "    acts on the code it reads (noisy with receptor noise), the records are the",
+      "    noiseless codes and positions of the states it visits (docs/explore.md).\"\"\"",
+      f"    pt = {_par_tuple('par_array', npar)}",
+      "    n = starts.shape[0]",
+      "    n_tab = modes.shape[0]",
+      "    n_nodes = modes.shape[1] - 1",
+      "    k_bits = sens.shape[0]",
+      "    pair_shift = 64 - int(np.log2(n_slots))",
+      "    skey = seed_key(nseed)",
+      "    diag = is_diagonal(Q)",
+      "    cost = np.empty((n_tab, n))",
+      f"    final = np.empty((n_tab, n, {d}))",
+      "    hist = np.zeros((n_tab, gx, gy), np.int64)",
+      "    pair_keys = np.full((n_tab, n_slots), -1, np.int64)",
+      "    pair_counts = np.zeros((n_tab, n_slots), np.int64)",
+      "    full = np.zeros(n_tab, np.bool_)",
+      "    nblocks = (n + BLOCK - 1) // BLOCK",
+      "    npad = 2 * ((src.shape[0] + 1) // 2)",
+      "    for tb in prange(n_tab):",
+      f"        S = np.empty(({d}, BLOCK))",
+      f"        R = np.empty(({k}, BLOCK))",
+      f"        Z = np.zeros(({max(nz, 1)}, BLOCK))",
+      "        Js = np.empty(BLOCK)",
+      "        keys = np.empty(BLOCK, np.uint64)",
+      "        ld = np.zeros((npad, BLOCK))",
+      "        cb = np.zeros(BLOCK, np.int64)",
+      "        rd = np.zeros(BLOCK, np.int64)",
+      "        prev = np.zeros(BLOCK, np.int64)",
+      "        run = np.zeros(BLOCK, np.int64)",
+      "        acc = np.zeros(BLOCK, np.int64)",
+      "        hb = np.zeros(BLOCK, np.int64)",
+      "        tdir = modes[tb][direct]  # code → mode in one gather where codes index directly",
+      "        for b in range(nblocks):",
+      "            full[tb] |= _score_block(",
+      "                S, R, Z, Js, keys, ld, cb, rd, prev, run, acc, hb, tdir, b * BLOCK, tb,",
+      "                starts, nidx, skey, sensor, draws, stride, steps, dt, eps2, pt, sens,",
+      "                modes[tb], direct, node_keys, node_vals, node_shift, n_nodes, k_bits,",
+      "                pair_shift, src, prows, goal, Q, P1, diag, hbox, hist[tb].reshape(-1),",
+      "                gy, pair_keys[tb], pair_counts[tb], cost[tb], final[tb])",
+      "    return cost, final, hist, pair_keys, pair_counts, full", "", "")
+    t(0, "@njit(cache=True, error_model='numpy')",
+      "def _score_block(S, R, Z, Js, keys, ld, cb, rd, prev, run, acc, hb, tdir, i0, tb, starts,",
+      "                 nidx, skey, sensor, draws, stride, steps, dt, eps2, par, sens, table,",
+      "                 direct, node_keys, node_vals, node_shift, n_nodes, k_bits, pair_shift,",
+      "                 src, prows, goal, Q, P1, diag, hbox, hist, gy, pkeys, pcounts, cost,",
+      "                 final):",
+      '    """One block of lanes of one table; True when its transition slots ran out."""',
+      "    n = starts.shape[0]",
+      "    nsrc = src.shape[0]",
+      "    full = False",
+      "    is_direct = direct.shape[0] > 0",
+      "    hx, hy, hsx, hsy = hbox[0], hbox[1], hbox[2], hbox[3]",
+      "    gxm1 = hist.shape[0] // gy - 1.0",
+      "    gym1 = gy - 1.0",
+      *[f"    g{q} = goal[{q}]" for q in range(d)],
+      *[f"    Qd{q} = Q[{q}, {q}]" for q in range(d)],
+      "    m = min(BLOCK, n - i0)",
+      "    for lane in range(BLOCK):  # lanes past m copy the first start; never recorded",
+      "        i = i0 + lane if lane < m else i0",
+      *[f"        S[{q}, lane] = starts[i, {q}]" for q in range(d)],
+      "        Js[lane] = 0.0",
+      "        keys[lane] = lane_key(skey, nidx[i])")
+    _read_all(t, 1, has_reading, st, nsrc)
+    t(1, "block_codes(ld, sens, cb)",
+      "for lane in range(m):",
+      "    prev[lane] = cb[lane]",
+      "    run[lane] = 0")
+    _bins(t, 1)
+    t(1,
+      "for k in range(steps):",
+      "    ctr = np.uint64(k * stride)")
+    if noisy:
+        t(2, "if sensor > 0.0:  # the cell acts on what it reads: noisy readings of the state")
+        _read_all(t, 3, has_reading, st, nsrc)
+        t(3, "block_receptor_noise(ld, nsrc, keys, ctr, sensor)",
+          "block_codes(ld, sens, rd)")
+        t(2, "else:",
+          "    for lane in range(BLOCK):",
+          "        rd[lane] = cb[lane]")
+    else:
+        t(2, "for lane in range(BLOCK):",
+          "    rd[lane] = cb[lane]")
+    t(2, "if is_direct:",
+      "    for lane in range(BLOCK):",
+      "        acc[lane] = tdir[rd[lane]]",
+      "else:",
+      "    for lane in range(BLOCK):",
+      "        acc[lane] = table[node_of(rd[lane], direct, node_keys, node_vals, node_shift,",
+      "                                  n_nodes)]",
+      "for lane in range(BLOCK):  # gather the applied rows: the step loop is arithmetic",
+      "    a = np.uint32(acc[lane])",
+      *[f"    R[{j}, lane] = prows[a, {j}]" for j in range(k)])
+    if noisy and has_noise:
+        t(2, "if draws:",
+          "    for lane in range(BLOCK):")
+        for p in range((nz + 1) // 2):
+            ctr = "ctr" if p == 0 else f"ctr + np.uint64({_PAIRS_PER_STEP + p - 1})"
+            a, b = 2 * p, 2 * p + 1
+            if b < nz:
+                t(4, f"Z[{a}, lane], Z[{b}, lane] = normal_pair(keys[lane], {ctr})")
+            else:
+                t(4, f"Z[{a}, lane] = normal_pair(keys[lane], {ctr})[0]")
+    for diag_v in (True, False):
+        t(2, f"if {'' if diag_v else 'not '}diag:",
+          "    for lane in range(BLOCK):",
+          f"        {', '.join(nx)}, = model_step({s_lane}, {row}, par)")
+        if noisy and has_noise:
+            zs = _tuple([f"Z[{j}, lane]" for j in range(nz)])
+            t(4, f"w = model_noise({s_lane}, par, {zs})",
+              *[f"x{q} = x{q} + w[{q}]" for q in range(d)])
+        t(4, *[f"S[{q}, lane] = x{q}" for q in range(d)],
+          f"Js[lane] += dt * ({_quad('Q', e, diag_v)})")
+    _read_all(t, 2, has_reading, st, nsrc)
+    t(2, "block_codes(ld, sens, cb)",
+      "for lane in range(m):  # records: a run of one code is counted once, when it ends",
+      "    if cb[lane] == prev[lane]:",
+      "        run[lane] += 1",
+      "    else:",
+      "        p = prev[lane]",
+      "        if run[lane] > 0:",
+      "            full |= not count_pairs(pkeys, pcounts, (p << k_bits) | p, run[lane],",
+      "                                    pair_shift)",
+      "        full |= not count_pairs(pkeys, pcounts, (p << k_bits) | cb[lane], 1, pair_shift)",
+      "        prev[lane] = cb[lane]",
+      "        run[lane] = 0")
+    _bins(t, 2)
+    ef = [f"(S[{q}, lane] - g{q})" for q in range(d)]
+    t(1, "for lane in range(m):",
+      "    p = prev[lane]",
+      "    if run[lane] > 0:",
+      "        full |= not count_pairs(pkeys, pcounts, (p << k_bits) | p, run[lane], pair_shift)",
+      f"    cost[i0 + lane] = Js[lane] + ({_quad('P1', ef, False)})",
+      *[f"    final[i0 + lane, {q}] = S[{q}, lane]" for q in range(d)],
+      "return full")
+    t(0, "", "")
+
 
 _HEADER = '''"""Kernels generated for {model} (d = {d}, row width {k}, {nz} draws per step,
 {nsrc} sources, {npar} parameters) by
@@ -444,6 +616,7 @@ from cyberfree.kernels import _is_diagonal as is_diagonal
 from cyberfree.models.generate import _binding
 from cyberfree.noise_kernels import block_codes, block_receptor_noise, lane_key, normal_pair
 from cyberfree.noise_kernels import seed_key
+from cyberfree.code_index import add_pairs as count_pairs, node_of
 
 model_step, model_noise, model_reading, model_jacobian = _binding({key!r})
 
@@ -467,6 +640,8 @@ def source_text(cls: type[CellModel], key: str, d: int, k: int, nsrc: int, npar:
             _rollout(t, d, k, nz, nsrc, npar, policy, noisy, has_noise, has_reading)
     _mig(t, d, k, npar, has_reading, has_jacobian)
     _state_codes(t, d, nsrc, npar, has_reading)
+    for noisy in (False, True):
+        _score(t, d, k, nz, nsrc, npar, noisy, has_noise, has_reading)
     return t.text()
 
 
@@ -512,7 +687,7 @@ def check_protocol(cls: type[CellModel]) -> None:
 
 #: the modules whose functions the generated text calls (inlined, so compiled into it)
 _FLOOR = ("cyberfree.models.generate", "cyberfree.kernels", "cyberfree.noise_kernels",
-          "cyberfree.sweep_kernels", "cyberfree.vmath")
+          "cyberfree.code_index", "cyberfree.vmath")
 
 
 def _module_text(name: str) -> str:

@@ -6,6 +6,7 @@ import pytest
 from naive import mpc_mode, run_modes
 
 import cyberfree as cf
+from cyberfree.simulate import rollout_with
 
 
 def test_one_step_by_hand(scn):
@@ -85,10 +86,10 @@ def test_same_result_for_one_and_two_threads(scn, policy):
 
 def test_goal_mode_time_to_goal(scn):
     start = scn.goal_state + np.array([0.05, 0.0, 0.0, 0.0])
-    res = cf.rollout(scn, cf.FixedMode(0), start, goal_delta=0.1, steps=1000)
+    res = rollout_with(scn, cf.FixedMode(0), start, goal_delta=0.1, steps=1000)
     assert res.cost[0] == 0.0 and res.steps_taken[0] == 0
     far = np.array([0.2, 0.2, 0.0, 0.0])
-    res = cf.rollout(scn, cf.FixedMode(0), far, goal_delta=0.1, steps=1000)
+    res = rollout_with(scn, cf.FixedMode(0), far, goal_delta=0.1, steps=1000)
     d = np.hypot(*(far[:2] - scn.goal_state[:2]))
     np.testing.assert_allclose(res.cost[0], 1000 * scn.dt + 100 * d)
 

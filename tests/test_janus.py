@@ -9,7 +9,7 @@ import pytest
 
 import cyberfree as cf
 from cyberfree.noise import with_noise
-from cyberfree.simulate import rollout
+from cyberfree.simulate import rollout, rollout_with
 
 N = 40_000  # trajectories per mean-square displacement (2 % is 4 standard errors)
 BATCH = 10_000  # recorded per call (first_index keeps the numbers of one call)
@@ -62,8 +62,8 @@ def _displacements(scn, mode, steps):
     starts = cf.initial_conditions(scn, N, 11)
     out = np.empty((len(steps), N))
     for i0 in range(0, N, BATCH):
-        res = rollout(scn, cf.FixedMode(mode), starts[i0:i0 + BATCH], steps=max(steps),
-                      record=True, first_index=i0)
+        res = rollout_with(scn, cf.FixedMode(mode), starts[i0:i0 + BATCH], steps=max(steps),
+                           record=True, first_index=i0)
         dxy = res.positions[:, steps] - res.positions[:, :1]
         out[:, i0:i0 + BATCH] = (dxy**2).sum(axis=-1).T
     return out

@@ -17,6 +17,7 @@ import cyberfree as cf
 from cyberfree.bench import benchmark_policy, benchmark_region_policy
 from cyberfree.noise import with_noise
 from cyberfree.sensors import parse_sensors
+from cyberfree.simulate import rollout_with
 
 
 def _digest(*arrays) -> str:
@@ -85,8 +86,8 @@ def _case_raster_record(scn):
 def _case_hold(scn):
     n = 150
     hold = (np.arange(n) % scn.n_modes).astype(np.int32)
-    return _res(cf.rollout(scn, _region(scn), _starts(scn, n), steps=40, hold=hold,
-                           n_hold=5))
+    return _res(rollout_with(scn, _region(scn), _starts(scn, n), steps=40, hold=hold,
+                             n_hold=5))
 
 
 def _case_goal_override(scn):
@@ -96,12 +97,12 @@ def _case_goal_override(scn):
     starts = _starts(scn, n)
     codes = cf.sensors.region_codes(starts[:, :2], scn, sens)
     targets = (np.arange(n) % scn.n_modes).astype(np.int64)
-    return _res(cf.rollout(scn, benchmark_policy(scn), starts, steps=300, goal_delta=0.1,
-                           penalty=100.0, inside=(sens, codes, targets)))
+    return _res(rollout_with(scn, benchmark_policy(scn), starts, steps=300, goal_delta=0.1,
+                             penalty=100.0, inside=(sens, codes, targets)))
 
 
 def _case_goal_region(scn):
-    return _res(cf.rollout(scn, _region(scn), _starts(scn), steps=300, goal_delta=0.1))
+    return _res(rollout_with(scn, _region(scn), _starts(scn), steps=300, goal_delta=0.1))
 
 
 def _case_mpc(scn):

@@ -9,7 +9,7 @@ import pytest
 from cyberfree.controllers import mode_insertion_gradient
 from cyberfree.metrics import evaluate, ideal_reference
 from cyberfree.policies import FixedMode, RasterPolicy, load_policy
-from cyberfree.simulate import initial_conditions, rollout
+from cyberfree.simulate import initial_conditions, rollout, rollout_with
 from cyberfree.synthesis import line_search as LS
 from cyberfree.synthesis.chattering import chattering_policy, hold_then_follow_costs
 from cyberfree.synthesis.line_search import (
@@ -190,7 +190,7 @@ def test_hold_then_follow_matches_one_rollout(small, run):
     starts[:, 2:] = np.random.default_rng(0).uniform(-0.4, 0.4, (70, 2))
     modes = np.arange(70) % (small.n_sources + 1)
     split = hold_then_follow_costs(small, run.final, starts, modes)
-    whole = rollout(small, run.final, starts, hold=modes, n_hold=small.horizon_steps).cost
+    whole = rollout_with(small, run.final, starts, hold=modes, n_hold=small.horizon_steps).cost
     assert np.allclose(split, whole, rtol=1e-12, atol=1e-9)
 
 

@@ -15,7 +15,7 @@ from cyberfree.models import JanusSwimmer
 from cyberfree.noise import with_noise
 from cyberfree.policies import FixedMode, RasterPolicy
 from cyberfree.scenario import load_scenario
-from cyberfree.simulate import rollout
+from cyberfree.simulate import rollout_with
 
 
 @pytest.fixture(scope="module")
@@ -61,8 +61,8 @@ def blended_cost(scn, nominal, states, modes, factor, terminal):
     acts = np.concatenate([plan.acts, extra])
     from dataclasses import replace
 
-    res = rollout(scn, replace(plan, acts=acts), states, steps=scn.horizon_steps,
-                  hold=len(plan.acts) + np.arange(len(states)), n_hold=1)
+    res = rollout_with(scn, replace(plan, acts=acts), states, steps=scn.horizon_steps,
+                       hold=len(plan.acts) + np.arange(len(states)), n_hold=1)
     cost = res.cost
     if not terminal:
         e = res.final - scn.goal_state

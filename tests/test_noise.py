@@ -9,6 +9,7 @@ import cyberfree as cf
 from cyberfree.noise import noise_of, with_noise
 from cyberfree.noise_kernels import normals
 from cyberfree.scenario import ScenarioError
+from cyberfree.simulate import rollout_with
 
 
 def _pairs(seed, n, step=0, pair=0, first=0):
@@ -146,7 +147,7 @@ def test_same_numbers_for_any_thread_count_and_batch_split(very_noisy):
     np.testing.assert_array_equal(whole.cost, one.cost)
     for cut in (1, 64, 77, 200):
         a = cf.rollout(very_noisy, pol, starts[:cut])
-        b = cf.rollout(very_noisy, pol, starts[cut:], first_index=cut)
+        b = rollout_with(very_noisy, pol, starts[cut:], first_index=cut)
         np.testing.assert_array_equal(np.concatenate([a.cost, b.cost]), whole.cost)
         np.testing.assert_array_equal(np.concatenate([a.final, b.final]), whole.final)
     again = cf.rollout(very_noisy, pol, starts)

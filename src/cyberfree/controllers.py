@@ -153,15 +153,15 @@ def _mig_from_cost(scn: Scenario, plan: Plan, states: np.ndarray, inserted: np.n
     horizon, every (state, mode) and the nominal itself in one noiseless batched rollout;
     the terminal cost counts only with ``terminal`` (ρ(T) = 0 otherwise)."""
     from .noise import noise_of, with_noise
-    from .simulate import rollout
+    from .simulate import rollout_with
 
     quiet = scn if noise_of(scn).quiet else with_noise(scn, diffusion=0.0, sensor=0.0,
                                                       rotation=0.0, fail=[])
     n, m = len(states), len(inserted)
     H = scn.horizon_steps
     hold = np.concatenate([[-1], inserted]).astype(np.int32)  # -1: the nominal throughout
-    res = rollout(quiet, plan, np.repeat(states, m + 1, axis=0), steps=H,
-                  hold=np.tile(hold, n), n_hold=1)
+    res = rollout_with(quiet, plan, np.repeat(states, m + 1, axis=0), steps=H,
+                       hold=np.tile(hold, n), n_hold=1)
     cost = res.cost
     if not terminal:
         e = res.final - scn.goal_state

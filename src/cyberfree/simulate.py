@@ -22,7 +22,7 @@ from .policies import Plan, Policy, mode_actuators
 from .scenario import Scenario
 from .sensors import Comparator, sample_states, sensor_pairs
 
-__all__ = ["RolloutResult", "rollout", "initial_conditions", "kernel_args"]
+__all__ = ["rollout_with", "RolloutResult", "rollout", "initial_conditions", "kernel_args"]
 
 
 def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
@@ -164,6 +164,29 @@ def rollout(
     steps: int | None = None,
     record: bool = False,
     histogram: tuple[int, int] | None = None,
+) -> RolloutResult:
+    """Simulate ``policy`` from every row of ``starts`` (n, d) in one compiled call.
+
+    The scenario's noise (docs/method.md §1.1) applies; a quiet one runs the noiseless kernel;
+    trajectory i draws its noise as start i.
+
+    Parameters
+    ----------
+    steps : episode length in steps (default tf/dt).
+    record : keep full trajectories and applied actuators.
+    histogram : (gx, gy) to count visited positions on a grid over D (docs/method.md §5.2).
+    """
+    return rollout_with(scn, policy, starts, steps=steps, record=record, histogram=histogram)
+
+
+def rollout_with(
+    scn: Scenario,
+    policy: Policy | Plan,
+    starts: np.ndarray,
+    *,
+    steps: int | None = None,
+    record: bool = False,
+    histogram: tuple[int, int] | None = None,
     hold: np.ndarray | None = None,
     n_hold: int = 0,
     goal_delta: float | None = None,
@@ -172,15 +195,12 @@ def rollout(
     first_index: int = 0,
     noise_index: np.ndarray | None = None,
 ) -> RolloutResult:
-    """Simulate ``policy`` from every row of ``starts`` (n, d) in one compiled call.
-
-    The scenario's noise (docs/method.md §1.1) applies; a quiet one runs the noiseless kernel.
+    """:func:`rollout` with the options the algorithms use inside: holds, per-trajectory
+    overrides, goal mode and noise indices.
 
     Parameters
     ----------
-    steps : episode length in steps (default tf/dt).
-    record : keep full trajectories and applied actuators.
-    histogram : (gx, gy) to count visited positions on a grid over D (docs/method.md §5.2).
+    steps, record, histogram : as for :func:`rollout`.
     hold, n_hold : per-trajectory actuator forced for the first ``n_hold`` steps (-1: none).
     goal_delta : goal mode of Algorithm 2 (docs/method.md §8.1): stop within δ of the goal; cost is
         time to goal, or ``steps·dt + penalty·distance`` when not reached.

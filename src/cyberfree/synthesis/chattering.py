@@ -20,7 +20,7 @@ from ..metrics import Evaluation, Reference, evaluate, ideal_reference
 from ..models.point import PointCell
 from ..policies import RasterPolicy
 from ..scenario import Scenario
-from ..simulate import rollout
+from ..simulate import rollout, rollout_with
 
 __all__ = ["ChatteringResult", "chattering_policy", "hold_then_follow_costs"]
 
@@ -71,7 +71,7 @@ def hold_then_follow_costs(scn: Scenario, follow: RasterPolicy, states: np.ndarr
     episode, ``Σ dt·ℓ(s_{k+1}) + m(s_N)``, up to floating-point summation order.
     """
     H = min(scn.horizon_steps, scn.steps)
-    held = rollout(scn, follow, states, steps=H, hold=modes, n_hold=H)
+    held = rollout_with(scn, follow, states, steps=H, hold=modes, n_hold=H)
     if H == scn.steps:
         return held.cost
     e = held.final - scn.goal_state

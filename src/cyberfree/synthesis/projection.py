@@ -36,7 +36,7 @@ from ..sensors import (
     sensed_codes,
     sensed_regions,
 )
-from ..simulate import RolloutResult, rollout
+from ..simulate import RolloutResult, rollout_with
 
 __all__ = ["ProjectionResult", "project", "candidate_modes", "stratified_starts",
            "projection_costs", "mode_rollouts"]
@@ -193,9 +193,9 @@ def mode_rollouts(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
     b_modes = np.repeat(modes, n)
     # in a noisy world every mode of a start meets the start's noise: a (start, mode) cost
     # then does not depend on the other candidates (as in a quiet world)
-    return rollout(scn, outside, batch, steps=i_max, goal_delta=delta, penalty=penalty,
-                   inside=(tuple(sensors), b_codes, b_modes),
-                   noise_index=np.tile(np.arange(n, dtype=np.int64), len(modes)))
+    return rollout_with(scn, outside, batch, steps=i_max, goal_delta=delta, penalty=penalty,
+                        inside=(tuple(sensors), b_codes, b_modes),
+                        noise_index=np.tile(np.arange(n, dtype=np.int64), len(modes)))
 
 
 def projection_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
@@ -324,5 +324,5 @@ def _own_cost(cost: np.ndarray, counts: np.ndarray, codes: np.ndarray, modes: tu
 def _policy_cost(scn: Scenario, policy: Policy, starts: np.ndarray, *, delta: float,
                  i_max: int, penalty: float) -> float:
     """Mean time-to-goal cost of ``policy`` from ``starts`` (summed in sorted order)."""
-    res = rollout(scn, policy, starts, steps=i_max, goal_delta=delta, penalty=penalty)
+    res = rollout_with(scn, policy, starts, steps=i_max, goal_delta=delta, penalty=penalty)
     return float(np.sort(res.cost).sum() / len(res.cost))

@@ -33,7 +33,7 @@ from ..sensors import (
     region_map,
     sample_in_regions,
 )
-from ..simulate import rollout
+from ..simulate import rollout_with
 
 __all__ = [
     "ActuatorError",
@@ -152,8 +152,8 @@ def region_location_costs(scn: Scenario, policy: ContinuousRegionPolicy, code: i
     if len(starts) == 0 or len(cand) == 0:
         raise ValueError("need at least one start and one candidate location")
     n, k = len(starts), len(cand)
-    res = rollout(scn, policy, np.tile(starts, (k, 1)),
-                  inside=(policy.sensors, np.full(n * k, code), np.repeat(cand, n, axis=0)))
+    res = rollout_with(scn, policy, np.tile(starts, (k, 1)),
+                       inside=(policy.sensors, np.full(n * k, code), np.repeat(cand, n, axis=0)))
     costs = res.cost.reshape(k, n)
     return costs if per_start else costs.mean(axis=1)
 

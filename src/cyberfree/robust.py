@@ -83,13 +83,13 @@ def built_policy(scn: Scenario, sensors, table: Mapping[int, int],
     """A design's table (region code → mode) as its hardware behaves: every code's mode
     from the minimised logic (don't-cares included), and a line saying so. Past the
     minimiser's sensor limit no logic is built: codes outside D then get σ0."""
-    from .hardware import MAX_SENSORS, design_from_policy
+    from .hardware import MAX_LOGIC_SENSORS, design_from_policy
     from .stages.sensors import logic_policy
 
-    if len(sensors) > MAX_SENSORS:
+    if len(sensors) > MAX_LOGIC_SENSORS:
         return RegionPolicy(sensors, table), (
-            f"table: codes outside the workspace get σ0 (no logic is built past {MAX_SENSORS} "
-            "sensors)")
+            "table: codes outside the workspace get σ0 (no logic is built past "
+            f"{MAX_LOGIC_SENSORS} sensors)")
     used = sorted(set(table.values()) if modes is None else set(modes))
     logic = design_from_policy([c.name for c in sensors], sorted(table), dict(table),
                                [m for m in used if m != 0])

@@ -41,7 +41,8 @@ __all__ = [
 ]
 
 NAMED_DESIGNS = ("low", "medium", "high")
-MAX_SENSORS = 62  # codes are int64 bit fields
+#: a region code is an int64 bit field, one bit per sensor
+MAX_CODE_SENSORS = 62
 _REL_TOL = 1e-9  # geometric tolerance, relative to the size of D
 _CHUNK = 1 << 15  # positions per block in region_codes (bounds memory, not a per-point loop)
 _NAME_RE = re.compile(r"^\s*(\d+)\s*/\s*(\d+)\s*$")
@@ -192,8 +193,8 @@ def parse_sensors(spec: str | Sequence[str | Comparator], scn: Scenario) -> tupl
             raise SensorError(f"sensor '{s.name}' is listed twice; each comparator may "
                               "appear once")
         seen.add(s)
-    if len(sensors) > MAX_SENSORS:
-        raise SensorError(f"too many sensors ({len(sensors)}); at most {MAX_SENSORS} fit "
+    if len(sensors) > MAX_CODE_SENSORS:
+        raise SensorError(f"too many sensors ({len(sensors)}); at most {MAX_CODE_SENSORS} fit "
                           "in a region code")
     return sensors
 
@@ -217,8 +218,8 @@ def region_codes(positions: np.ndarray, scn: Scenario,
     if pos.ndim == 0 or pos.shape[-1] != 2:
         raise ValueError(f"positions must have shape (..., 2); got {pos.shape}")
     sensors = tuple(sensors)
-    if len(sensors) > MAX_SENSORS:
-        raise SensorError(f"too many sensors ({len(sensors)}); at most {MAX_SENSORS} fit "
+    if len(sensors) > MAX_CODE_SENSORS:
+        raise SensorError(f"too many sensors ({len(sensors)}); at most {MAX_CODE_SENSORS} fit "
                           "in a region code")
     out_shape = pos.shape[:-1]
     flat = pos.reshape(-1, 2)

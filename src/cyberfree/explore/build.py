@@ -21,7 +21,7 @@ def build_one(sensor_names: Sequence[str], table: Mapping[int, int]) -> dict[str
     """Logic, HDL and tool verdicts of one region table (code → mode); a design with more
     sensors than the logic minimiser takes is recorded as not built, with the reason."""
     from ..hardware import (
-        MAX_SENSORS,
+        MAX_LOGIC_SENSORS,
         check_hardware,
         design_from_policy,
         fabrication_record,
@@ -30,12 +30,12 @@ def build_one(sensor_names: Sequence[str], table: Mapping[int, int]) -> dict[str
         to_verilog_case,
     )
 
-    if len(sensor_names) > MAX_SENSORS:
+    if len(sensor_names) > MAX_LOGIC_SENSORS:
         return {"gates": None, "nor_gates": None, "logic_depth": None, "bench_passed": None,
                 "logic": {}, "literals": None, "terms": None, "verilog": None,
                 "verilog_case": None, "testbench": None, "fabrication": None,
                 "not_built": f"{len(sensor_names)} sensors: the logic minimiser takes at most "
-                             f"{MAX_SENSORS}"}
+                             f"{MAX_LOGIC_SENSORS}"}
 
     codes = sorted(int(c) for c in table)
     modes = sorted({int(m) for m in table.values()} - {0})

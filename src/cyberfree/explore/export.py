@@ -55,10 +55,10 @@ def export_stored(store_dir: str | Path, design: str, out: str | Path) -> dict:
         raise StoreError(f"--design {design}: not scored in {store_dir} yet (run the same "
                          "explore command to finish the sweep)")
     s_mask, a_mask = space.split_id(design_id)
-    from ..hardware import MAX_SENSORS
+    from ..hardware import MAX_LOGIC_SENSORS
 
-    if bin(s_mask).count("1") > MAX_SENSORS:
-        raise StoreError(f"--design {design}: export builds designs of at most {MAX_SENSORS} "
+    if bin(s_mask).count("1") > MAX_LOGIC_SENSORS:
+        raise StoreError(f"--design {design}: export builds designs of at most {MAX_LOGIC_SENSORS} "
                          "sensors (the logic minimiser's limit); its scores are in the store")
     built = project_design(scn, list(space.sensors_of(s_mask)), reference,
                            modes=space.modes_of(a_mask), out=out, name=space.label(design_id),

@@ -31,7 +31,7 @@ from .diagrams import (
 from .fabrication import GENETIC_LIBRARY, GeneticLibrary, fabrication_record
 from .logic import (
     CONFLICT,
-    MAX_SENSORS,
+    MAX_LOGIC_SENSORS,
     ActuatorLogic,
     Literal,
     LogicDesign,
@@ -77,7 +77,7 @@ __all__ = [
     "GENETIC_LIBRARY",
     "GeneticLibrary",
     "NOR_GATES",
-    "MAX_SENSORS",
+    "MAX_LOGIC_SENSORS",
     "ActuatorLogic",
     "BenchResult",
     "DDNode",

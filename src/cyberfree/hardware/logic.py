@@ -34,8 +34,9 @@ import sympy
 from sympy.logic import SOPform
 from sympy.logic.boolalg import And, BooleanFalse, BooleanTrue, Not, Or
 
-MAX_SENSORS = 16
-"""Largest number of sensors accepted (the paper's library has 10 distinct ones)."""
+MAX_LOGIC_SENSORS = 16
+"""Most sensors a design's logic is built for: its truth table has 2^sensors rows (the
+paper's library has 10 distinct comparators)."""
 
 CONFLICT = -1
 """Mode reported by :func:`evaluate_logic` when more than one enable is on (a don't-care code)."""
@@ -105,8 +106,8 @@ class TruthTable:
         codes_t = tuple(sorted({int(c) for c in codes}))
         modes_t = tuple(sorted({int(m) for m in modes} - {0}))
         n = len(sensors_t)
-        if not 1 <= n <= MAX_SENSORS:
-            raise ValueError(f"need 1..{MAX_SENSORS} sensors, got {n}")
+        if not 1 <= n <= MAX_LOGIC_SENSORS:
+            raise ValueError(f"need 1..{MAX_LOGIC_SENSORS} sensors, got {n}")
         if len(set(sensors_t)) != n:
             raise ValueError(f"sensor names must be distinct: {sensors_t}")
         if not codes_t:

@@ -44,11 +44,11 @@ def via_template(monkeypatch):
     monkeypatch.setattr(simulate, "_model_rollout", counted)
 
     def run(scn, policy, starts, **kw):
-        hand = simulate.rollout(scn, policy, starts, **kw)
+        hand = simulate.rollout_with(scn, policy, starts, **kw)
         assert not calls
         with monkeypatch.context() as m:
             m.setattr(simulate, "PointCell", _NotTheHandTunedCell)
-            gen = simulate.rollout(scn, policy, starts, **kw)
+            gen = simulate.rollout_with(scn, policy, starts, **kw)
         assert calls, "the generated kernels were not called"
         calls.clear()
         return hand, gen
@@ -69,11 +69,13 @@ def starts(scn):
     return cf.initial_conditions(scn, 700, 3)  # 11 blocks, the last one partial
 
 
-@pytest.mark.parametrize("case", ["raster", "region", "fixed", "mpc", "hold"])
+@pytest.mark.parametrize("case", ["raster", "raster_plain", "region", "fixed", "mpc", "hold"])
 def test_generated_kernels_give_the_hand_tuned_numbers(scn, starts, via_template, case):
     kw = {}
     if case == "raster":
         policy, kw = benchmark_policy(scn), {"record": True, "histogram": (40, 60)}
+    elif case == "raster_plain":  # nothing but the mode changes a lane: rows by raster cell
+        policy = benchmark_policy(scn)
     elif case == "region":
         policy, kw = benchmark_region_policy(scn), {"histogram": (40, 60)}
     elif case == "fixed":

@@ -318,25 +318,77 @@ def _census_states(scn: Scenario) -> np.ndarray:
     return _CENSUS_STATES[scn.fingerprint]
 
 
+class _DrawStream:
+    """The rejection sampler's stream of states for one (scenario, seed), kept per process
+    in rounds of ``CENSUS_STATES // 4`` with their codes under every comparator of the
+    scenario: a projection onto any sensor set draws the same states in the same order, so
+    a sweep draws and reads them once and picks each set's bits (docs/models.md §1)."""
+
+    _current: _DrawStream | None = None
+
+    def __init__(self, scn: Scenario, seed: int) -> None:
+        self.key = (scn.fingerprint, int(seed))
+        self.scn = scn
+        self.rng = np.random.default_rng(seed)
+        self.rounds: list[tuple[np.ndarray, np.ndarray]] = []
+        lib = comparator_library(scn)
+        self.library = lib if len(lib) <= MAX_CODE_SENSORS else None
+        self.bit = {c: k for k, c in enumerate(lib)}
+
+    @classmethod
+    def of(cls, scn: Scenario, seed: int) -> _DrawStream:
+        """The stream of (scn, seed), this process's one kept stream when it matches."""
+        cur = cls._current
+        if cur is None or cur.key != (scn.fingerprint, int(seed)):
+            cur = cls._current = cls(scn, seed)
+        return cur
+
+    def round(self, r: int, sensors: Sequence[Comparator]) -> tuple[np.ndarray, np.ndarray]:
+        """Round r's states and their codes under ``sensors`` (rounds are drawn in order)."""
+        while len(self.rounds) <= r:
+            st = sample_states(self.scn, CENSUS_STATES // 4, self.rng)
+            lib = (sensed_codes(st, self.scn, self.library) if self.library is not None
+                   else np.zeros(0, np.int64))
+            self.rounds.append((st, lib))
+        st, lib = self.rounds[r]
+        if self.library is None:  # more comparators than one code holds: read the set's
+            return st, sensed_codes(st, self.scn, sensors)
+        codes = np.zeros(len(st), np.int64)
+        for q, c in enumerate(sensors):
+            codes |= ((lib >> np.int64(self.bit[c])) & np.int64(1)) << np.int64(q)
+        return st, codes
+
+
+_LUT_SENSORS = 20
+
+
 def sample_in_sensed(scn: Scenario, rmap: RegionMap, n_per_region: int, seed: int,
                      max_draws: int = 20 * CENSUS_STATES) -> np.ndarray:
     """Up to ``n_per_region`` states reading each code of ``rmap``, by rejection from
     :func:`sample_states` (seeded), grouped in codes order (docs/models.md §1). A code too
     rare to fill in ``max_draws`` states keeps the states found."""
-    rng = np.random.default_rng(seed)
     want = rmap.n_regions
     found: list[list[np.ndarray]] = [[] for _ in range(want)]
     have = np.zeros(want, np.int64)
     drawn = 0
+    stream = _DrawStream.of(scn, seed)
+    lut = None  # code → region index by one gather, where the codes are few
+    if len(rmap.sensors) <= _LUT_SENSORS:
+        lut = np.full(1 << len(rmap.sensors), -1, np.int64)
+        lut[rmap.codes] = np.arange(want)
     while drawn < max_draws and have.min(initial=n_per_region) < n_per_region:
-        st = sample_states(scn, CENSUS_STATES // 4, rng)
+        st, codes = stream.round(drawn // (CENSUS_STATES // 4), rmap.sensors)
         drawn += len(st)
-        idx = rmap.index_of(sensed_codes(st, scn, rmap.sensors))
-        # grouped by code, in draw order within (16-bit keys: numpy's stable radix sort)
-        order = np.argsort(idx.astype(np.int16) if want < 1 << 15 else idx, kind="stable")
-        first = np.searchsorted(idx[order], np.arange(want + 1))  # codes off the map: -1
-        for k in np.flatnonzero(have < n_per_region):
-            take = order[first[k]:first[k + 1]][: n_per_region - have[k]]
+        idx = rmap.index_of(codes) if lut is None else lut[codes]
+        # the states of codes still short, grouped by code in draw order within (16-bit
+        # keys: numpy's stable radix sort); codes off the map (-1) are never short
+        short = np.append(have < n_per_region, False)
+        cand = np.flatnonzero(short[idx])
+        sub = idx[cand]
+        order = np.argsort(sub.astype(np.int16) if want < 1 << 15 else sub, kind="stable")
+        first = np.searchsorted(sub[order], np.arange(want + 1))
+        for k in np.flatnonzero(short[:-1]):
+            take = cand[order[first[k]:first[k + 1]]][: n_per_region - have[k]]
             if len(take):
                 found[k].append(st[take])
                 have[k] += len(take)

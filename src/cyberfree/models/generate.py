@@ -121,8 +121,8 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     args = ("starts, nidx, skey, sensor, draws, stride, steps, goalmode, delta2, penalty, "
             "nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside, rows, "
             "prows, cands, hold, goal, Q, P1, diag, hbox, hist, traj, traj_act, codes, cost, "
-            "final, taken, crow")
-    scratch = "S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, cell"
+            "final, taken")
+    scratch = "S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co"
     t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
       f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2, penalty,",
       "        nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside,",
@@ -138,11 +138,6 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "    taken = np.zeros(n, np.int64)",
       "    nblocks = (n + BLOCK - 1) // BLOCK",
       "    npad = 2 * ((src.shape[0] + 1) // 2)",
-      "    nyr = raster.shape[1]",
-      f"    crow = np.empty(({k}, raster.shape[0] * nyr))  # the applied row of each raster cell",
-      "    for i in range(raster.shape[0]):",
-      "        for j in range(nyr):",
-      *[f"            crow[{j}, i * nyr + j] = prows[raster[i, j], {j}]" for j in range(k)],
       "    for c in prange(N_CHUNKS):",
       f"        S = np.empty(({d}, BLOCK))",
       f"        R = np.empty(({k}, BLOCK))",
@@ -158,7 +153,6 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "        ld = np.zeros((npad, BLOCK))",
       "        cb = np.zeros(BLOCK, np.int64)",
       "        co = np.zeros(BLOCK, np.int64)",
-      "        cell = np.zeros(BLOCK, np.int32)",
       "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
       f"            _block_{name}({scratch}, b * BLOCK, c, {args.replace(' par,', ' pt,')})",
       "    return cost, final, taken", "", "")
@@ -222,28 +216,16 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
           "    for lane in range(m):",
           "        if live[lane]:",
           "            codes[i0 + lane, k] = cb[lane]")
-    elif policy == "raster":  # without holds, overrides or recorded modes: rows by cell
-        t(4, "ny = np.int32(raster.shape[1])",
-          "fastr = not per_traj and not do_traj and k >= nhold",
-          "if fastr:",
-          "    for lane in range(BLOCK):",
-          "        fx = min(max((S[0, lane] - rbox[0]) * rbox[2], 0.0), nxm1)",
-          "        fy = min(max((S[1, lane] - rbox[1]) * rbox[3], 0.0), nym1)",
-          "        cell[lane] = np.int32(fx) * ny + np.int32(fy)",
-          "else:",
-          "    for lane in range(BLOCK):",
-          "        fx = min(max((S[0, lane] - rbox[0]) * rbox[2], 0.0), nxm1)",
-          "        fy = min(max((S[1, lane] - rbox[1]) * rbox[3], 0.0), nym1)",
-          "        acc[lane] = raster[np.uint32(np.int32(fx)), np.uint32(np.int32(fy))]")
+    elif policy == "raster":
+        t(4, "for lane in range(BLOCK):",
+          "    fx = min(max((S[0, lane] - rbox[0]) * rbox[2], 0.0), nxm1)",
+          "    fy = min(max((S[1, lane] - rbox[1]) * rbox[3], 0.0), nym1)",
+          "    acc[lane] = raster[np.uint32(np.int32(fx)), np.uint32(np.int32(fy))]")
     else:  # MPC over held modes: one scalar search per live lane, noiseless predictions
         t(4, "for lane in range(m):",
           "    if live[lane]:",
           f"        acc[lane] = mpc_hold({s_lane}, H, dt, par, rows, cands, goal, Q, P1)")
-    ind = 4
-    if policy == "raster":
-        t(4, "if not fastr:")
-        ind = 5
-    t(ind, "if per_traj:",
+    t(4, "if per_traj:",
       "    block_codes(ld, osens, co)",
       "    for lane in range(BLOCK):",
       "        acc[lane] = oacts[lane] if co[lane] == ocodes[lane] else acc[lane]",
@@ -263,14 +245,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
                 t(6, f"Z[{a}, lane], Z[{b}, lane] = normal_pair(keys[lane], {ctr})")
             else:
                 t(6, f"Z[{a}, lane] = normal_pair(keys[lane], {ctr})[0]")
-    if policy == "raster":  # the rows of the lanes' cells, gathered in the step loop
-        t(4, "if fastr:")
-        _steps(t, 5, d, nz, noisy and has_noise, _tuple([f"crow[{j}, c]" for j in range(k)]),
-               "c = np.uint32(cell[lane])")
-        t(4, "else:")
-        _steps(t, 5, d, nz, noisy and has_noise, _tuple([f"R[{j}, lane]" for j in range(k)]))
-    else:
-        _steps(t, 4, d, nz, noisy and has_noise, _tuple([f"R[{j}, lane]" for j in range(k)]))
+    _steps(t, 4, d, nz, noisy and has_noise, _tuple([f"R[{j}, lane]" for j in range(k)]))
     t(4, "if do_traj:",
       "    for lane in range(m):",
       *[f"        traj[i0 + lane, k + 1, {q}] = S[{q}, lane]" for q in range(d)],
@@ -306,19 +281,17 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     t(0, "", "")
 
 
-def _steps(t: _Text, indent: int, d: int, nz: int, drawn: bool, row: str,
-           first: str = "") -> None:
-    """The step of every lane to its row ``row`` (``first`` a line before it), noise added
-    when ``drawn``: three variants chosen outside the lane loop, goal mode (the cost is the
-    time taken, docs/method.md §8.1: no stage cost) and a fixed horizon with a diagonal or
-    a full Q."""
+def _steps(t: _Text, indent: int, d: int, nz: int, drawn: bool, row: str) -> None:
+    """The step of every lane to its row ``row``, noise added when ``drawn``: three variants
+    chosen outside the lane loop, goal mode (the cost is the time taken, docs/method.md §8.1:
+    no stage cost) and a fixed horizon with a diagonal or a full Q."""
     st = [f"S[{q}, lane]" for q in range(d)]
     nx = [f"x{q}" for q in range(d)]
     e = [f"(x{q} - g{q})" for q in range(d)]
     for goal_v, diag_v in ((True, False), (False, True), (False, False)):
         cond = "goalmode" if goal_v else f"not goalmode and {'' if diag_v else 'not '}diag"
         t(indent, f"if {cond}:")
-        t(indent + 1, "for lane in range(BLOCK):", *([f"    {first}"] if first else []),
+        t(indent + 1, "for lane in range(BLOCK):",
           f"    {', '.join(nx)}, = model_step({_tuple(st)}, {row}, par)")
         if drawn:
             zs = _tuple([f"Z[{j}, lane]" for j in range(nz)])

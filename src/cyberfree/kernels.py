@@ -28,6 +28,7 @@ BASE_RASTER = 0  # cell of a raster over the workspace -> actuator
 BASE_REGION = 1  # sensor code -> actuator
 BASE_MPC = 2  # exhaustive MPC over candidate actuators held for the horizon
 BASE_MPC_MIG = 3  # SAC-style: most negative mode insertion gradient against the nominal
+BASE_MEMORY = 4  # (sensor code, memory state) -> (actuator, next memory state)
 
 # Indices into the integer parameter vector ``ipar``
 I_STEPS, I_H, I_BASE, I_OVERRIDE, I_NHOLD, I_GOALMODE, I_NOMINAL, I_TERMINAL_ADJ = range(8)

@@ -27,6 +27,8 @@ __all__ = [
     "RegionPolicy",
     "ContinuousRegionPolicy",
     "mode_actuators",
+    "MemoryPolicy",
+    "MAX_MEMORY_BITS",
     "load_policy",
 ]
 
@@ -53,6 +55,9 @@ class Plan:
     override: bool = False  # per-trajectory region targets follow (set by rollout's inside)
     cands: np.ndarray = field(default_factory=lambda: np.zeros(1, _I32))
     nominal: int = 0
+    #: a memory plan: ``table`` and ``mnext`` indexed ``code · n_memory + memory state``
+    mnext: np.ndarray = field(default_factory=lambda: np.zeros(1, _I32))
+    n_memory: int = 1
 
 
 class Policy(ABC):
@@ -200,6 +205,53 @@ class RegionPolicy(_SensedPolicy):
     def actuators(self, scn: Scenario, positions: np.ndarray) -> np.ndarray:
         table = _code_table(len(self.sensors), self.table, 0)
         return table[self.codes(scn, positions)].astype(np.int64)
+
+
+#: most memory bits a design keeps between steps
+MAX_MEMORY_BITS = 2
+
+
+@dataclass(frozen=True, eq=False)
+class MemoryPolicy(_SensedPolicy):
+    """Sensor bits and a memory state → mode and next memory state (a Mealy machine with
+    2^``memory_bits`` states, docs/method.md §4): the state is 0 at every start; each step the
+    cell reads its code c, applies ``table[(c, m)][0]`` and keeps ``table[(c, m)][1]``. A
+    pair not in ``table`` gets σ0 and keeps its memory state."""
+
+    table: Mapping[tuple[int, int], tuple[int, int]] = field(default_factory=dict)
+    memory_bits: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sensors", tuple(self.sensors))
+        bits = self.memory_bits
+        if isinstance(bits, bool) or not isinstance(bits, int | np.integer) \
+                or not 0 <= bits <= MAX_MEMORY_BITS:
+            raise ValueError(f"memory_bits must be an integer in 0..{MAX_MEMORY_BITS}; "
+                             f"got {bits!r}")
+        m = 1 << int(bits)
+        table = {}
+        for key, value in dict(self.table).items():
+            (code, mem), (mode, nxt) = key, value
+            if not (0 <= int(mem) < m and 0 <= int(nxt) < m):
+                raise ValueError(f"memory states must be in 0..{m - 1}; got {key} -> {value}")
+            table[(int(code), int(mem))] = (int(mode), int(nxt))
+        object.__setattr__(self, "memory_bits", int(bits))
+        object.__setattr__(self, "table", table)
+
+    @property
+    def n_memory(self) -> int:
+        return 1 << self.memory_bits
+
+    def plan(self, scn: Scenario) -> Plan:
+        m = self.n_memory
+        size = (1 << len(self.sensors)) * m
+        modes = np.zeros(size, _I32)
+        mnext = np.tile(np.arange(m, dtype=_I32), size // m)  # default: keep the state
+        for (code, mem), (mode, nxt) in self.table.items():
+            modes[code * m + mem] = mode
+            mnext[code * m + mem] = nxt
+        return Plan(base=K.BASE_MEMORY, acts=mode_actuators(scn), sens=self.pairs,
+                    table=modes, mnext=mnext, n_memory=m)
 
 
 @dataclass(frozen=True, eq=False)

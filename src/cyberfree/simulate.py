@@ -45,6 +45,7 @@ class RolloutResult:
     histogram: np.ndarray | None = None  # (gx, gy) counts of visited positions
     states: np.ndarray | None = None  # (n, steps+1, d)
     actuators: np.ndarray | None = None  # (n, steps) actuator index applied at each step
+    memory: np.ndarray | None = None  # (n, steps) memory state read at each step (memory plans)
 
     @property
     def positions(self) -> np.ndarray:
@@ -125,11 +126,12 @@ def model_noise(scn: Scenario) -> tuple[np.ndarray, np.ndarray, int]:
     return par, npar, pair_stride(cell.n_noise)
 
 
-_POLICY_KINDS = {K.BASE_RASTER: "raster", K.BASE_REGION: "region", K.BASE_MPC: "mpc"}
+_POLICY_KINDS = {K.BASE_RASTER: "raster", K.BASE_REGION: "region", K.BASE_MPC: "mpc",
+                 K.BASE_MEMORY: "memory"}
 
 
 def _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr, hbox, hist, traj,
-                   traj_act, first_index, noise_index, codes=None):
+                   traj_act, first_index, noise_index, codes=None, mems=None):
     """The rollout of a cell model other than the paper's, through its generated kernels:
     one compiled loop per policy kind and world (docs/models.md §2)."""
     from .models.generate import kernels_for
@@ -153,7 +155,8 @@ def _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr, hbox, hist,
         float(fpar[K.F_EPS]) ** 2, par, plan.raster, plan.rbox, plan.sens, plan.table,
         args["src"], plan.osens, oinside, acts, np.ascontiguousarray(prows),
         plan.cands, hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act,
-        np.zeros((0, 1), np.int64) if codes is None else codes)
+        np.zeros((0, 1), np.int64) if codes is None else codes, plan.mnext, plan.n_memory,
+        np.zeros((0, 1), np.int64) if mems is None else mems)
 
 
 def rollout(
@@ -250,10 +253,12 @@ def rollout_with(
         traj_act = np.empty((0, 1), np.int32)
     noise = noise_of(scn)
     acts = np.ascontiguousarray(plan.acts)
-    if not isinstance(scn.cell_model, PointCell):
+    memory = plan.base == K.BASE_MEMORY
+    mems = np.zeros((n, nsteps) if memory and record else (0, 1), np.int64)
+    if memory or not isinstance(scn.cell_model, PointCell):  # the generated kernels
         cost, final, taken = _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr,
                                             hbox, hist, traj, traj_act, first_index,
-                                            noise_index)
+                                            noise_index, mems=mems)
     elif noise.quiet:
         cost, final, taken = K.rollout(
             starts, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table,
@@ -273,4 +278,5 @@ def rollout_with(
     return RolloutResult(
         cost=cost, final=final, steps_taken=taken,
         histogram=hist.sum(axis=0) if histogram is not None else None,
-        states=traj if record else None, actuators=traj_act if record else None)
+        states=traj if record else None, actuators=traj_act if record else None,
+        memory=mems if memory and record else None)

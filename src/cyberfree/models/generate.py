@@ -121,12 +121,13 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     args = ("starts, nidx, skey, sensor, draws, stride, steps, goalmode, delta2, penalty, "
             "nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside, rows, "
             "prows, cands, hold, goal, Q, P1, diag, hbox, hist, traj, traj_act, codes, cost, "
-            "final, taken, crow")
-    scratch = "S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, cell"
+            "final, taken, crow, mnext, nmem, mems")
+    scratch = "S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, cell, mem"
     t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
       f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2, penalty,",
       "        nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside,",
-      "        rows, prows, cands, hold, goal, Q, P1, hbox, hist, traj, traj_act, codes):",
+      "        rows, prows, cands, hold, goal, Q, P1, hbox, hist, traj, traj_act, codes, mnext,",
+      "        nmem, mems):",
       f'    """{policy} policy in the {"noisy" if noisy else "quiet"} world (see '
       ':func:`cyberfree.simulate.rollout`): blocks of lanes over fixed chunks."""',
       "    n = starts.shape[0]",
@@ -159,6 +160,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "        cb = np.zeros(BLOCK, np.int64)",
       "        co = np.zeros(BLOCK, np.int64)",
       "        cell = np.zeros(BLOCK, np.int32)",
+      "        mem = np.zeros(BLOCK, np.int64)",
       "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
       f"            _block_{name}({scratch}, b * BLOCK, c, {args.replace(' par,', ' pt,')})",
       "    return cost, final, taken", "", "")
@@ -172,7 +174,8 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "    do_hist = hist.shape[0] > 0",
       "    do_traj = traj.shape[0] > 0",
       "    do_codes = codes.shape[0] > 0",
-      f"    reads = {'True' if policy == 'region' else 'per_traj'}",
+      f"    reads = {'True' if policy in ('region', 'memory') else 'per_traj'}",
+      "    do_mems = mems.shape[0] > 0",
       "    nxm1 = raster.shape[0] - 1.0",
       "    nym1 = raster.shape[1] - 1.0",
       *[f"    g{q} = goal[{q}]" for q in range(d)],
@@ -186,6 +189,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "                live[lane] = lane < m",
       "                done_at[lane] = steps",
       "                keys[lane] = lane_key(skey, nidx[i])",
+      "                mem[lane] = 0",
       "                hl[lane] = hold[i]",
       "                if per_traj:",
       "                    ocodes[lane] = oinside[i, 0]",
@@ -218,6 +222,20 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
         t(4, "block_codes(ld, sens, cb)",
           "for lane in range(BLOCK):",
           "    acc[lane] = table[cb[lane]]",
+          "if do_codes:",
+          "    for lane in range(m):",
+          "        if live[lane]:",
+          "            codes[i0 + lane, k] = cb[lane]")
+    elif policy == "memory":  # (code, memory state) -> mode, and the next memory state
+        t(4, "block_codes(ld, sens, cb)",
+          "if do_mems:",
+          "    for lane in range(m):",
+          "        if live[lane]:",
+          "            mems[i0 + lane, k] = mem[lane]",
+          "for lane in range(BLOCK):",
+          "    j = np.uint32(cb[lane] * nmem + mem[lane])",
+          "    acc[lane] = table[j]",
+          "    mem[lane] = mnext[j]",
           "if do_codes:",
           "    for lane in range(m):",
           "        if live[lane]:",
@@ -666,7 +684,7 @@ def source_text(cls: type[CellModel], key: str, d: int, k: int, nsrc: int, npar:
     t.lines.append(_HEADER.format(model=f"{cls.__module__}:{cls.__qualname__}", d=d, k=k,
                                   nz=nz, nsrc=nsrc, npar=npar, key=key))
     _mpc(t, d, k)
-    for policy in ("raster", "region", "mpc"):
+    for policy in ("raster", "region", "memory", "mpc"):
         for noisy in (False, True):
             _rollout(t, d, k, nz, nsrc, npar, policy, noisy, has_noise, has_reading)
     _mig(t, d, k, npar, has_reading, has_jacobian)

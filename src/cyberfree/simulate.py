@@ -22,7 +22,7 @@ from .policies import Plan, Policy, mode_actuators
 from .scenario import Scenario
 from .sensors import Comparator, sample_states, sensor_pairs
 
-__all__ = ["RolloutResult", "rollout", "initial_conditions", "kernel_args"]
+__all__ = ["rollout_with", "RolloutResult", "rollout", "initial_conditions", "kernel_args"]
 
 
 def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
@@ -45,6 +45,7 @@ class RolloutResult:
     histogram: np.ndarray | None = None  # (gx, gy) counts of visited positions
     states: np.ndarray | None = None  # (n, steps+1, d)
     actuators: np.ndarray | None = None  # (n, steps) actuator index applied at each step
+    memory: np.ndarray | None = None  # (n, steps) memory state read at each step (memory plans)
 
     @property
     def positions(self) -> np.ndarray:
@@ -125,11 +126,12 @@ def model_noise(scn: Scenario) -> tuple[np.ndarray, np.ndarray, int]:
     return par, npar, pair_stride(cell.n_noise)
 
 
-_POLICY_KINDS = {K.BASE_RASTER: "raster", K.BASE_REGION: "region", K.BASE_MPC: "mpc"}
+_POLICY_KINDS = {K.BASE_RASTER: "raster", K.BASE_REGION: "region", K.BASE_MPC: "mpc",
+                 K.BASE_MEMORY: "memory"}
 
 
 def _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr, hbox, hist, traj,
-                   traj_act, first_index, noise_index, codes=None):
+                   traj_act, first_index, noise_index, codes=None, mems=None):
     """The rollout of a cell model other than the paper's, through its generated kernels:
     one compiled loop per policy kind and world (docs/models.md §2)."""
     from .models.generate import kernels_for
@@ -153,10 +155,34 @@ def _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr, hbox, hist,
         float(fpar[K.F_EPS]) ** 2, par, plan.raster, plan.rbox, plan.sens, plan.table,
         args["src"], plan.osens, oinside, acts, np.ascontiguousarray(prows),
         plan.cands, hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act,
-        np.zeros((0, 1), np.int64) if codes is None else codes)
+        np.zeros((0, 1), np.int64) if codes is None else codes, plan.mnext, plan.n_memory,
+        np.zeros((0, 1), np.int64) if mems is None else mems)
 
 
 def rollout(
+    scn: Scenario,
+    policy: Policy | Plan,
+    starts: np.ndarray,
+    *,
+    steps: int | None = None,
+    record: bool = False,
+    histogram: tuple[int, int] | None = None,
+) -> RolloutResult:
+    """Simulate ``policy`` from every row of ``starts`` (n, d) in one compiled call.
+
+    The scenario's noise (docs/method.md §1.1) applies; a quiet one runs the noiseless kernel;
+    trajectory i draws its noise as start i.
+
+    Parameters
+    ----------
+    steps : episode length in steps (default tf/dt).
+    record : keep full trajectories and applied actuators.
+    histogram : (gx, gy) to count visited positions on a grid over D (docs/method.md §5.2).
+    """
+    return rollout_with(scn, policy, starts, steps=steps, record=record, histogram=histogram)
+
+
+def rollout_with(
     scn: Scenario,
     policy: Policy | Plan,
     starts: np.ndarray,
@@ -172,15 +198,12 @@ def rollout(
     first_index: int = 0,
     noise_index: np.ndarray | None = None,
 ) -> RolloutResult:
-    """Simulate ``policy`` from every row of ``starts`` (n, d) in one compiled call.
-
-    The scenario's noise (docs/method.md §1.1) applies; a quiet one runs the noiseless kernel.
+    """:func:`rollout` with the options the algorithms use inside: holds, per-trajectory
+    overrides, goal mode and noise indices.
 
     Parameters
     ----------
-    steps : episode length in steps (default tf/dt).
-    record : keep full trajectories and applied actuators.
-    histogram : (gx, gy) to count visited positions on a grid over D (docs/method.md §5.2).
+    steps, record, histogram : as for :func:`rollout`.
     hold, n_hold : per-trajectory actuator forced for the first ``n_hold`` steps (-1: none).
     goal_delta : goal mode of Algorithm 2 (docs/method.md §8.1): stop within δ of the goal; cost is
         time to goal, or ``steps·dt + penalty·distance`` when not reached.
@@ -230,10 +253,12 @@ def rollout(
         traj_act = np.empty((0, 1), np.int32)
     noise = noise_of(scn)
     acts = np.ascontiguousarray(plan.acts)
-    if not isinstance(scn.cell_model, PointCell):
+    memory = plan.base == K.BASE_MEMORY
+    mems = np.zeros((n, nsteps) if memory and record else (0, 1), np.int64)
+    if memory or not isinstance(scn.cell_model, PointCell):  # the generated kernels
         cost, final, taken = _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr,
                                             hbox, hist, traj, traj_act, first_index,
-                                            noise_index)
+                                            noise_index, mems=mems)
     elif noise.quiet:
         cost, final, taken = K.rollout(
             starts, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table,
@@ -253,4 +278,5 @@ def rollout(
     return RolloutResult(
         cost=cost, final=final, steps_taken=taken,
         histogram=hist.sum(axis=0) if histogram is not None else None,
-        states=traj if record else None, actuators=traj_act if record else None)
+        states=traj if record else None, actuators=traj_act if record else None,
+        memory=mems if memory and record else None)

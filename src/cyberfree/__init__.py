@@ -28,6 +28,7 @@ from .metrics import (
 from .policies import (
     ContinuousRegionPolicy,
     FixedMode,
+    MemoryPolicy,
     Plan,
     Policy,
     RasterPolicy,
@@ -89,6 +90,7 @@ __all__ = [
     "built_policy", "score_policy", "robustness_curve", "failure_scores",
     "project_design", "run_bench", "run_reproduction", "sensing_first",
     "MPC", "Comparator", "ContinuousMPC", "ContinuousRegionPolicy", "Evaluation", "FixedMode",
+    "MemoryPolicy",
     "GraphEntropy", "MemoryLimitError", "Plan", "Policy", "RasterPolicy", "Reference", "RegionMap",
     "RegionPolicy", "RolloutResult", "Scenario", "ScenarioError", "ScenarioFacts",
     "SensorError", "check_scenario", "comparator_library", "controller_policy", "count_regions",

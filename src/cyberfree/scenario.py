@@ -151,12 +151,23 @@ class MPC(_Section):
     lattice_spacing: PositiveFloat
 
 
+#: the table optimiser's starts when ``[montecarlo] n_optimise`` is absent
+DEFAULT_N_OPTIMISE = 200
+
+
 class MonteCarlo(_Section):
     n_eval: PositiveInt
     n_line_search: PositiveInt
     n_projection: PositiveInt
     kl_grid: Annotated[list[PositiveInt], Field(min_length=2, max_length=2)]
     kl_alpha: PositiveFloat
+    n_optimise: PositiveInt | None = None  # the table optimiser's starts (default below)
+
+    @property
+    def optimise_starts(self) -> int:
+        """Starts the table optimiser scores its tables on (docs/method.md § Optimised
+        tables): ``n_optimise``, else :data:`DEFAULT_N_OPTIMISE`."""
+        return DEFAULT_N_OPTIMISE if self.n_optimise is None else self.n_optimise
 
 
 class Seeds(_Section):
@@ -166,12 +177,38 @@ class Seeds(_Section):
     chattering: Seed
     sensing_first: Seed
     noise: Seed | None = None  # the [noise] table's generator (0 when absent)
+    optimise: Seed | None = None  # the table optimiser's starts (see optimise_seed)
+
+    @model_validator(mode="after")
+    def _distinct_optimise(self) -> Seeds:
+        """The optimisation starts are none of the others: not the evaluation starts, not
+        the front's fresh ones (eval + 1), not any other stage's."""
+        if self.optimise is None:
+            return self
+        for name, value in self._others().items():
+            if self.optimise == value:
+                raise ValueError(f"seeds.optimise: must differ from seeds.{name} = {value}; "
+                                 f"got {self.optimise}")
+        return self
+
+    def _others(self) -> dict[str, int]:
+        return {"eval": self.eval, "eval + 1 (the fresh starts)": self.eval + 1,
+                "line_search": self.line_search, "projection": self.projection,
+                "chattering": self.chattering, "sensing_first": self.sensing_first}
+
+    @property
+    def optimise_seed(self) -> int:
+        """``optimise``, else one past every other seed (5 for the paper's 0..4)."""
+        if self.optimise is not None:
+            return self.optimise
+        return min(max(self._others().values()) + 1, 2**63 - 1)
 
     def model_dump(self, **kwargs: Any) -> dict[str, Any]:
-        """The values; an absent noise seed is left out (as in the file)."""
+        """The values; an absent noise or optimise seed is left out (as in the file)."""
         data = super().model_dump(**kwargs)
-        if data.get("noise", 0) is None:
-            del data["noise"]
+        for key in ("noise", "optimise"):
+            if key in data and data[key] is None:
+                del data[key]
         return data
 
 
@@ -376,6 +413,11 @@ class Scenario(_Section):
             del data["noise"]
         if isinstance(data.get("seeds"), dict) and data["seeds"].get("noise", 0) is None:
             del data["seeds"]["noise"]
+        if isinstance(data.get("seeds"), dict) and data["seeds"].get("optimise", 0) is None:
+            del data["seeds"]["optimise"]
+        if isinstance(data.get("montecarlo"), dict) and \
+                data["montecarlo"].get("n_optimise", 0) is None:
+            del data["montecarlo"]["n_optimise"]
         if "model" in data and (data["model"] is None or data["model"] == {"kind": "point"}):
             del data["model"]  # the paper's cell, named or not: the same scenario
         if isinstance(data.get("noise"), dict) and data["noise"].get("rotation") == 0.0:

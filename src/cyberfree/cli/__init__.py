@@ -188,6 +188,7 @@ from .actuation_first import command as _actuation_first  # noqa: E402
 from .explore import explore_command as _explore  # noqa: E402
 from .explore import export_command as _export  # noqa: E402
 from .noise import score_command as _score  # noqa: E402
+from .optimise import optimise_command as _optimise  # noqa: E402
 from .scenario import group as _scenario  # noqa: E402
 from .sensing_first import command as _sensing_first  # noqa: E402
 from .sensors import project_command as _project_sensors  # noqa: E402
@@ -201,6 +202,7 @@ main.add_command(_scenario)
 design.add_command(_actuation_first)
 design.add_command(_project_sensors)
 design.add_command(_sensing_first)
+design.add_command(_optimise)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -25,11 +25,22 @@ from ..policies import RasterPolicy, RegionPolicy, mode_actuators
 from ..scenario import Scenario
 from ..sensors import Comparator, sensed_codes, sensed_regions, sensor_pairs
 from ..simulate import initial_conditions
+from ..synthesis.optimise import (
+    RESTARTS,
+    TableMemo,
+    TableObjective,
+    TableScores,
+    optimise_table,
+)
 from ..synthesis.projection import candidate_modes, projection_costs, stratified_starts
 from .space import DesignSpace
 
 __all__ = ["SweepInputs", "ScoredTable", "project_sensor_set", "score_vectors",
-           "score_chunk", "rescore_chunk", "entropy_from_counts"]
+           "score_chunk", "rescore_chunk", "entropy_from_counts", "table_scorer",
+           "optimise_sensor_set", "TABLE_MODES"]
+
+#: how a sweep fills a design's table: Algorithm 2's projection, or the table optimiser
+TABLE_MODES = ("projected", "optimised")
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,10 +54,21 @@ class SweepInputs:
     n_eval: int = 0
     seed: int = 0
     failures: bool = False  # also score each design with each of its actuators broken
+    tables: str = "projected"  # or "optimised": each design's table by the optimiser
+    objective: TableObjective = field(default_factory=TableObjective)
+    optimise_ideal: Reference | None = field(default=None, repr=False)  # P on those starts
+    search_seed: int = 0  # the local search's seed (mixed with each design's id)
+    restarts: int = RESTARTS
 
     @property
     def starts(self) -> np.ndarray:
         return initial_conditions(self.scenario, self.n_eval, self.seed)
+
+    @property
+    def optimise_starts(self) -> np.ndarray:
+        """The optimiser's own starts (``[seeds] optimise``, ``[montecarlo] n_optimise``)."""
+        scn = self.scenario
+        return initial_conditions(scn, scn.montecarlo.optimise_starts, scn.seeds.optimise_seed)
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,6 +243,63 @@ def _point_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarra
             for t in range(len(vectors))]
 
 
+def table_scorer(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
+                 starts: np.ndarray, ideal: Reference):
+    """The table optimiser's scorer: (T, R) mode vectors → cost, KL to ``ideal``, entropy
+    over ``starts``, by :func:`score_vectors` (the sweep's own kernels)."""
+    from dataclasses import replace
+
+    with_ideal = replace(inputs, ideal=ideal)
+
+    def score(vectors: np.ndarray) -> TableScores:
+        scored = score_vectors(with_ideal, sensors, codes, list(vectors), starts)
+        return TableScores(np.array([s.mean_cost for s in scored]),
+                           np.array([s.kl_nats for s in scored]),
+                           np.array([s.entropy_nats for s in scored]))
+
+    return score
+
+
+def design_seed(seed: int, design_id: int) -> int:
+    """The local search's seed for one design: the run's seed mixed with the design's id,
+    so a design's table does not depend on which chunk or worker optimised it."""
+    return int(np.random.SeedSequence([int(seed), int(design_id)]).generate_state(1)[0])
+
+
+def optimise_sensor_set(inputs: SweepInputs, s_mask: int, sensors: Sequence[Comparator],
+                        codes: np.ndarray, vectors: Sequence[np.ndarray],
+                        which: dict[int, int]):
+    """Every actuator subset's table of one sensor set optimised for the inputs' table
+    objective on the optimisation starts, from its projected table. Tables scored for one
+    subset are remembered for the next (a table's score does not depend on the subset).
+
+    Returns the distinct optimised vectors, actuator mask → index, and per index the
+    optimisation-start (cost, KL) of that vector.
+    """
+    space = inputs.space
+    ideal = inputs.optimise_ideal
+    if ideal is None:
+        raise ValueError("optimised tables need inputs.optimise_ideal")
+    memo = TableMemo(table_scorer(inputs, sensors, codes, inputs.optimise_starts, ideal))
+    out: list[np.ndarray] = []
+    opt_scores: list[tuple[float, float]] = []
+    index: dict[bytes, int] = {}
+    new_which: dict[int, int] = {}
+    for a_mask, t in which.items():
+        modes = space.modes_of(a_mask)
+        res = optimise_table(memo, [modes] * len(codes), vectors[t], inputs.objective,
+                             seed=design_seed(inputs.search_seed,
+                                              space.design_id(s_mask, a_mask)),
+                             restarts=inputs.restarts)
+        key = res.vector.tobytes()
+        if key not in index:
+            index[key] = len(out)
+            out.append(res.vector)
+            opt_scores.append((res.cost, res.kl))
+        new_which[a_mask] = index[key]
+    return out, new_which, opt_scores
+
+
 def rescore_chunk(inputs: SweepInputs, items: Sequence[tuple[int, Sequence[dict]]]
                   ) -> list[list[ScoredTable]]:
     """Score given tables ``(sensor mask, [code → mode, …])`` on the inputs' starts (the
@@ -246,6 +325,10 @@ def score_chunk(inputs: SweepInputs, sensor_masks: Sequence[int]) -> list[tuple]
     for s_mask in sensor_masks:
         sensors = space.sensors_of(s_mask)
         codes, vectors, which = project_sensor_set(inputs, sensors)
+        opt: list[tuple[float | None, float | None]] = [(None, None)] * len(vectors)
+        if inputs.tables == "optimised":
+            vectors, which, opt = optimise_sensor_set(inputs, s_mask, sensors, codes,
+                                                      vectors, which)
         scored = score_vectors(inputs, sensors, codes, vectors, starts)
         broken = _failure_costs(inputs, sensors, codes, vectors, starts) \
             if inputs.failures else None
@@ -258,7 +341,8 @@ def score_chunk(inputs: SweepInputs, sensor_masks: Sequence[int]) -> list[tuple]
                 broken.get((t, a), s.mean_cost) for a in acts)
             rows.append((space.design_id(s_mask, a_mask), names, ",".join(map(str, acts)),
                          len(sensors), len(acts), len(codes), s.entropy_nats, s.kl_nats,
-                         s.mean_cost, s.mean_cost_se, s.mean_final_distance, texts[t], worst))
+                         s.mean_cost, s.mean_cost_se, s.mean_final_distance, texts[t], worst,
+                         *opt[t]))
     return rows
 
 

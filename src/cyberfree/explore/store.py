@@ -61,11 +61,13 @@ DESIGN_COLUMNS = {
     "fresh_entropy_nats": "REAL",
     "fresh_mean_final_distance": "REAL",
     "worst_failure": "REAL",  # highest mean cost over single-actuator failures (when asked)
+    "optimise_mean_cost": "REAL",  # optimised tables: J on the optimisation starts
+    "optimise_kl_nats": "REAL",  # and KL there (NULL for projected tables)
 }
 #: the columns a scored design's row fills, in the order the scoring returns them
 ROW_FIELDS = ("id", "sensors", "actuators", "n_sensors", "n_actuators", "regions",
               "entropy_nats", "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance",
-              "table_json", "worst_failure")
+              "table_json", "worst_failure", "optimise_mean_cost", "optimise_kl_nats")
 
 
 class StoreError(ValueError):

@@ -135,6 +135,7 @@ class SensorDesign:
     reference: str = "actuation_first"
     seconds: float = 0.0
     hardware: Any = field(default=None, repr=False)  # hardware.HardwareCheck
+    optimisation: Mapping[str, Any] | None = None  # how an optimised table was found
 
     @property
     def sensors(self) -> tuple[Comparator, ...]:
@@ -156,8 +157,11 @@ class SensorDesign:
         return None if self.hardware is None else self.hardware.logic_depth
 
     @property
-    def time_to_goal_cost(self) -> float:
-        """Closed-loop time-to-goal cost of the design over the projection's starts."""
+    def time_to_goal_cost(self) -> float | None:
+        """Closed-loop time-to-goal cost of the design over the projection's starts (None
+        for an optimised table: the projection did not run it)."""
+        if self.design_table == "optimised":
+            return None
         p = self.projection
         return p.table_costs[p.chosen_round - 1 if self.design_table == "iterated" else 0]
 
@@ -222,6 +226,8 @@ class SensorDesign:
                 "changed_regions": sum(int(one[int(c)] != p.table[int(c)]) for c in p.codes),
                 "entropy_nats": it.entropy_nats, "kl_nats": it.kl_nats,
                 "mean_cost": it.mean_cost, "mean_final_distance": it.mean_final_distance}
+        if self.optimisation is not None:
+            out["optimisation"] = dict(self.optimisation)
         if self.files:
             out["files"] = {k: relative_path(v, root) for k, v in self.files.items()}
         return out
@@ -233,7 +239,9 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
                    n_per_region: int | None = None, seed: int | None = None,
                    iterate: bool = False, max_rounds: int = 10, design_table: str = "one_pass",
                    eval_reference: str | None = "mpc", figures: bool = True, bench: bool = True,
-                   reference_label: str | None = None) -> SensorDesign:
+                   reference_label: str | None = None,
+                   choose_table: Callable[[ProjectionResult], tuple[Mapping[int, int], Mapping]]
+                   | None = None) -> SensorDesign:
     """Project ``reference`` onto ``sensors_spec`` and turn the result into hardware.
 
     Paper Alg. 2; docs/method.md §8, §9. ``reference`` defaults to Algorithm 1's final policy;
@@ -248,15 +256,20 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
     With ``out``, writes the hardware exports (design.json, both Verilog forms + bench,
     fabrication.json, design.nt, decision diagram and circuit SVGs), projection.json and
     the design figure there. Sensors are validated first, so a
-    bad specification computes and writes nothing.
+    bad specification computes and writes nothing. ``choose_table(projection)`` (with
+    ``design_table="optimised"``) gives the table to build instead, and the record of how
+    it was found (the table optimiser, docs/method.md § Optimised tables).
     """
     from ..hardware import check_hardware, design_from_policy
 
     t0 = time.perf_counter()
     sensors = parse_sensors(sensors_spec, scn) if isinstance(sensors_spec, str) else \
         parse_sensors(list(sensors_spec), scn)
-    if design_table not in ("one_pass", "iterated"):
-        raise ValueError(f"design_table must be 'one_pass' or 'iterated'; got {design_table!r}")
+    if design_table not in ("one_pass", "iterated", "optimised"):
+        raise ValueError("design_table must be 'one_pass', 'iterated' or 'optimised'; got "
+                         f"{design_table!r}")
+    if (design_table == "optimised") != (choose_table is not None):
+        raise ValueError("design_table='optimised' goes with choose_table, and only it")
     if design_table == "iterated" and not iterate:
         raise ValueError("design_table='iterated' needs iterate=True")
     label = reference_label or ("actuation_first" if reference is None
@@ -270,6 +283,10 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
                   iterate=iterate, max_rounds=max_rounds)
     ref = ideal_reference(scn, eval_reference) if eval_reference else None
     table = dict(res.table) if design_table == "iterated" else dict(res.history[0])
+    optimisation = None
+    if choose_table is not None:
+        chosen, optimisation = choose_table(res)
+        table = {int(c): int(m) for c, m in chosen.items()}
     ev = evaluate(scn, RegionPolicy(sensors, table), name=name, reference=ref)
     ev_it = None
     if iterate:
@@ -286,7 +303,8 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
                           design_table=design_table, region_map=rmap, evaluation=ev,
                           logic=logic, gates=hw.gates, recheck=recheck,
                           iterated_evaluation=ev_it, bench_passed=hw.bench_passed,
-                          reference=label, seconds=time.perf_counter() - t0, hardware=hw)
+                          reference=label, seconds=time.perf_counter() - t0, hardware=hw,
+                          optimisation=optimisation)
     if out is not None:
         design = replace(design, files=write_design(design, out, figures=figures))
     return design

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["TABLE_OBJECTIVES", "EXACT_LIMIT", "BATCH_TABLES", "RESTARTS", "TableObjective",
-           "TableScores", "Scorer", "OptimiseError", "OptimisedTable", "TableFront",
+           "TableScores", "Scorer", "TableMemo", "OptimiseError", "OptimisedTable", "TableFront",
            "table_objective", "table_count", "all_tables", "optimise_table",
            "exact_optimum", "local_search", "table_front"]
 
@@ -211,7 +211,7 @@ def _result(vector, s: TableScores, k: int, objective, *, exact, scored, start, 
                           objective=objective, seed=seed, restarts=restarts)
 
 
-class _Memo:
+class TableMemo:
     """Scores of every table seen, so a revisit costs nothing."""
 
     def __init__(self, scorer: Scorer):
@@ -256,7 +256,7 @@ def local_search(scorer: Scorer, choices: Sequence[Sequence[int]], start: np.nda
     """
     ch = _choices(choices)
     start = np.asarray(start, dtype=np.int64)
-    memo = _Memo(scorer)
+    memo = TableMemo(scorer)
     rng = np.random.default_rng(seed)
     origins = [start] + [np.array([c[rng.integers(len(c))] for c in ch], dtype=np.int64)
                          for _ in range(restarts)]
@@ -344,7 +344,7 @@ def table_front(scorer: Scorer, choices: Sequence[Sequence[int]], start: np.ndar
         idx = _nondominated(s.cost, s.kl, tables, start)
         return TableFront(tables[idx], TableScores(s.cost[idx], s.kl[idx], s.entropy[idx]),
                           True, len(tables))
-    memo = _Memo(scorer)
+    memo = TableMemo(scorer)
     _nsga2_tables(memo, ch, [start, *seeds], seed=seed, population=population,
                   generations=generations)
     tables = np.array([np.frombuffer(k, dtype=np.int64) for k in memo.seen])
@@ -355,7 +355,7 @@ def table_front(scorer: Scorer, choices: Sequence[Sequence[int]], start: np.ndar
                                            "generations": generations, "seed": seed})
 
 
-def _nsga2_tables(memo: _Memo, ch: list[np.ndarray], seeds: Sequence[np.ndarray], *,
+def _nsga2_tables(memo: TableMemo, ch: list[np.ndarray], seeds: Sequence[np.ndarray], *,
                   seed: int, population: int, generations: int) -> None:
     """pymoo's NSGA-II on gene r = the index of region r's mode among its candidates."""
     from pymoo.algorithms.moo.nsga2 import NSGA2

@@ -1,0 +1,87 @@
+"""``cyberfree design optimise``: a design whose table is optimised, with its table front."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..scenario import load_scenario
+from ._common import InputError, check_out_dir, dump, json_option, scenario_option, user_errors
+
+
+def table_objective_of(kind: str | None, weight: float | None):
+    """The validated table objective of the command line (one line, exit 2, on a bad one)."""
+    from ..synthesis.optimise import OptimiseError, table_objective
+
+    try:
+        return table_objective(kind, weight)
+    except OptimiseError as err:
+        raise InputError(str(err)) from None
+
+
+table_objective_option = click.option(
+    "--table-objective", "table_obj", default=None, metavar="cost|kl|cost+kl",
+    help="What a table minimises over its closed-loop rollouts: mean cost J, KL to the "
+         "ideal, or J + λ·KL (default cost).")
+weight_option = click.option("--weight", type=float, default=None, metavar="λ",
+                             help="λ ≥ 0 of --table-objective cost+kl.")
+
+
+@click.command("optimise")
+@click.option("--sensors", required=True, metavar="low|medium|high|LIST",
+              help="A named design or comparators such as '1/2,3/6'.")
+@click.option("--actuators", default=None, metavar="LIST",
+              help="The design's actuators by id or name (default: all of the cell's).")
+@table_objective_option
+@weight_option
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the local search and of the table front's NSGA-II.")
+@click.option("--exact", is_flag=True,
+              help="Score every table (refused when there are more than the exact limit).")
+@click.option("--reference", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              metavar="FILE", help="Reference policy of the starting projection (.npz).")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              metavar="DIR", help="Write the design's files and tables.json here.")
+@scenario_option
+@json_option
+@user_errors
+def optimise_command(sensors, actuators, table_obj, weight, seed, exact, reference, out,
+                     scenario, as_json) -> None:
+    """Optimise a design's region → mode table over closed-loop rollouts and build it."""
+    from ..explore.tables import optimise_design
+    from ..sensors import parse_sensors
+    from ..synthesis.optimise import OptimiseError
+    from .sensors import load_reference
+
+    objective = table_objective_of(table_obj, weight)
+    scn = load_scenario(scenario)
+    parse_sensors(sensors, scn)
+    if seed < 0:
+        raise InputError(f"--seed must be ≥ 0; got {seed}")
+    check_out_dir(out)
+    ref = None
+    if reference is not None:
+        if not reference.is_file():
+            raise InputError(f"--reference {reference}: no such file")
+        ref = load_reference(reference)
+    try:
+        res = optimise_design(scn, sensors, actuators, objective=objective, seed=seed,
+                              exact=True if exact else None, reference=ref, out=out)
+    except OptimiseError as err:
+        raise InputError(str(err)) from None
+    summary = res.summary()
+    if as_json:
+        dump(summary)
+        return
+    opt, proj = summary["optimisation"], summary["projected"]
+    click.echo(f"sensors {', '.join(summary['sensors'])}: {summary['regions']} regions, "
+               f"{opt['tables']:,} tables, {opt['method']} ({opt['tables_scored']:,} scored)")
+    click.echo(f"optimised ({opt['objective']}): h = {summary['entropy_nats']:.4f} nats, "
+               f"KL = {summary['kl_nats']:.4f} nats, J = {summary['mean_cost']:.2f}, "
+               f"gates = {summary['gates']}")
+    click.echo(f"projected: h = {proj['entropy_nats']:.4f} nats, KL = {proj['kl_nats']:.4f} "
+               f"nats, J = {proj['mean_cost']:.2f}; {summary['front_tables']} tables on the "
+               "(cost, KL) front")
+    if out is not None:
+        click.echo(f"wrote {out}")

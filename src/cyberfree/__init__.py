@@ -71,6 +71,11 @@ _LAZY = {
     "score_policy": "cyberfree.robust",
     "robustness_curve": "cyberfree.robust",
     "failure_scores": "cyberfree.robust",
+    "optimise_design": "cyberfree.explore.tables",
+    "compare_stores": "cyberfree.explore.compare",
+    "optimise_table": "cyberfree.synthesis.optimise",
+    "table_front": "cyberfree.synthesis.optimise",
+    "table_objective": "cyberfree.synthesis.optimise",
 }
 #: public names that differ from the name in their module
 _ALIASES = {"explore_designs": "explore"}
@@ -87,6 +92,7 @@ __all__ = [
     "actuation_first", "chattering_policy", "continuous_region_policy", "design_space",
     "explore_designs", "export_stored", "project", "with_noise", "load_design_file",
     "built_policy", "score_policy", "robustness_curve", "failure_scores",
+    "optimise_design", "compare_stores", "optimise_table", "table_front", "table_objective",
     "project_design", "run_bench", "run_reproduction", "sensing_first",
     "MPC", "Comparator", "ContinuousMPC", "ContinuousRegionPolicy", "Evaluation", "FixedMode",
     "GraphEntropy", "MemoryLimitError", "Plan", "Policy", "RasterPolicy", "Reference", "RegionMap",

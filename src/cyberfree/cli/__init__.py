@@ -185,6 +185,7 @@ def design() -> None:
 
 # Each command lives in its own module; the groups above own the names.
 from .actuation_first import command as _actuation_first  # noqa: E402
+from .explore import compare_command as _compare  # noqa: E402
 from .explore import explore_command as _explore  # noqa: E402
 from .explore import export_command as _export  # noqa: E402
 from .noise import score_command as _score  # noqa: E402
@@ -196,6 +197,7 @@ from .sensors import sensors_command as _sensors  # noqa: E402
 
 main.add_command(_sensors)
 main.add_command(_explore)
+main.add_command(_compare)
 main.add_command(_export)
 main.add_command(_score)
 main.add_command(_scenario)

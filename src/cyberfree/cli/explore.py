@@ -8,6 +8,7 @@ import click
 
 from ..scenario import load_scenario
 from ._common import InputError, dump, json_option, scenario_option, user_errors
+from .optimise import table_objective_of, table_objective_option, weight_option
 
 
 class _Bar:
@@ -87,17 +88,30 @@ class _Bar:
               help="Seed of the search (the scores' seeds come from the scenario).")
 @click.option("--max-exhaustive", type=int, default=200_000, show_default=True,
               help="Without --search, refuse spaces with more designs than this.")
+@click.option("--tables", "tables", default="projected", show_default=True,
+              metavar="projected|optimised",
+              help="Each design's table: Algorithm 2's projection, or the table optimiser's "
+                   "for --table-objective.")
+@table_objective_option
+@weight_option
 @json_option
 @user_errors
 def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuators, objectives,
                     workers, scheduler, reference, search, budget, search_seed, max_exhaustive,
-                    as_json) -> None:
+                    tables, table_obj, weight, as_json) -> None:
     """Score every sensor x actuator design of a cell, store it, and rank its Pareto front."""
     from ..explore.engine import EngineError, EngineLost
     from ..explore.store import StoreError
     from ..explore.sweep import explore
     from .sensors import load_reference
 
+    if tables not in ("projected", "optimised"):
+        raise InputError(f"--tables must be projected or optimised; got {tables!r}")
+    objective = None
+    if table_obj is not None or weight is not None:
+        if tables != "optimised":
+            raise InputError("--table-objective and --weight are for --tables optimised")
+        objective = table_objective_of(table_obj, weight)
     scn = load_scenario(scenario)
     if workers is not None and workers < 1:
         raise InputError(f"--workers must be at least 1; got {workers}")
@@ -114,7 +128,8 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
                              max_sensors=max_sensors, max_actuators=max_actuators,
                              objectives=objectives, workers=workers, scheduler=scheduler,
                              reference=ref, progress=bar, search=search, budget=budget,
-                             search_seed=search_seed, max_exhaustive=max_exhaustive)
+                             search_seed=search_seed, max_exhaustive=max_exhaustive,
+                             tables=tables, table_objective=objective)
     except (StoreError, EngineError, EngineLost) as err:  # also a second writer, a lost engine
         raise InputError(str(err)) from None
     if as_json:
@@ -161,3 +176,34 @@ def export_command(store_dir, design, out, as_json) -> None:
                f"h = {summary['entropy_nats']:.4f} nats, KL = {summary['kl_nats']:.4f} nats, "
                f"J = {summary['mean_cost']:.2f}")
     click.echo(f"wrote {out}")
+
+
+@click.command("compare")
+@click.argument("first", type=click.Path(path_type=Path), metavar="STORE")
+@click.argument("second", type=click.Path(path_type=Path), metavar="STORE")
+@click.option("--objectives", default=None,
+              help="Objectives to rank both on (default: those the stores were ranked on).")
+@click.option("--figure", type=click.Path(dir_okay=False, path_type=Path),
+              default=Path("compare.png"), show_default=True, metavar="FILE",
+              help="Where to draw both fronts (PNG).")
+@json_option
+@user_errors
+def compare_command(first, second, objectives, figure, as_json) -> None:
+    """Compare two sweeps' fronts: hypervolumes on one normalisation, mutual dominance."""
+    from ..explore.compare import compare_stores
+    from ..explore.store import StoreError
+
+    try:
+        res = compare_stores(first, second, objectives=objectives, figure=figure)
+    except StoreError as err:
+        raise InputError(str(err)) from None
+    if as_json:
+        dump(res)
+        return
+    click.echo(f"objectives {','.join(res['objectives'])}; normalised on the union's ideal "
+               "and nadir, reference point 1.1")
+    for rec, other in zip(res["stores"], res["stores"][::-1], strict=True):
+        click.echo(f"  {rec['store']} ({rec['tables']} tables): hypervolume "
+                   f"{rec['hypervolume']:.4f}, {rec['front_designs']} front designs, "
+                   f"{rec['dominated_by_other']} dominated by {other['store']}")
+    click.echo(f"figure: {res['figure']}")

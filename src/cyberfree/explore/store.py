@@ -70,6 +70,10 @@ ROW_FIELDS = ("id", "sensors", "actuators", "n_sensors", "n_actuators", "regions
               "table_json", "worst_failure", "optimise_mean_cost", "optimise_kl_nats")
 
 
+#: identity keys a store of an earlier version lacks, and the value it had
+IDENTITY_DEFAULTS: dict[str, Any] = {"tables": "projected"}
+
+
 class StoreError(ValueError):
     """A directory that is not this sweep's store (or not a store at all)."""
 
@@ -187,7 +191,7 @@ class Store:
                         ) -> None:
         keys = json.loads(stored.get("identity", "[]"))
         for key in [*keys, *(k for k in identity if k not in keys)]:
-            old = json.loads(stored[key]) if key in stored else None
+            old = json.loads(stored[key]) if key in stored else IDENTITY_DEFAULTS.get(key)
             new = identity.get(key)
             if old != new:
                 raise StoreError(f"{path.parent}: this store holds another sweep ({key}: stored "
@@ -237,6 +241,15 @@ class Store:
     # -- reading ----------------------------------------------------------------------
     def run_values(self) -> dict[str, Any]:
         return {k: json.loads(v) for k, v in self.conn.execute("SELECT key, value FROM run")}
+
+    def table_record(self) -> dict[str, Any]:
+        """How the store's tables were made: ``tables`` (a store without the record holds
+        projected ones) and, for optimised tables, the objective, weight and seeds."""
+        run = self.run_values()
+        keys = ("table_objective", "table_weight", "table_seed", "n_optimise",
+                "seeds_optimise")
+        return {"tables": run.get("tables", IDENTITY_DEFAULTS["tables"]),
+                **{k: run[k] for k in keys if k in run}}
 
     def count(self) -> int:
         return int(self.conn.execute("SELECT COUNT(*) FROM designs").fetchone()[0])

@@ -12,7 +12,7 @@ import hashlib
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,10 +24,11 @@ from ..models.point import PointCell
 from ..policies import FixedMode, RasterPolicy
 from ..scenario import Scenario
 from ..sensors import NAMED_DESIGNS, SensorError, parse_sensors
+from ..synthesis.optimise import EXACT_LIMIT, RESTARTS, TableObjective
 from .build import build_chunk
 from .engine import EngineLost, LazyEngine, run_tasks, worker_timeout
 from .front import Front, front_columns, locate, pareto_front, parse_objectives
-from .score import SweepInputs, rescore_chunk, score_chunk
+from .score import TABLE_MODES, SweepInputs, rescore_chunk, score_chunk
 from .space import DesignSpace, design_space
 from .store import STORE_FILE, Store, StoreError, store_rows
 
@@ -151,7 +152,9 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
             reference: RasterPolicy | None = None, hardware: bool = True,
             page: bool = True, progress: Progress | None = None, search: str | None = None,
             budget: int | None = None, search_seed: int = 0,
-            max_exhaustive: int = MAX_EXHAUSTIVE) -> ExploreResult:
+            max_exhaustive: int = MAX_EXHAUSTIVE, tables: str = "projected",
+            table_objective: TableObjective | None = None, table_seed: int = 0,
+            restarts: int | None = None) -> ExploreResult:
     """Score every design of ``scn``'s space into ``out/designs.sqlite`` and rank its front.
 
     Paper Alg. 2 (one pass) of ``reference`` (default: Algorithm 1's final policy) onto
@@ -168,8 +171,23 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     :class:`~cyberfree.explore.engine.EngineLost`, Ctrl-C :class:`~cyberfree.interrupt.
     Interrupted`, each with one line that counts the stored designs and says to run the
     same command to resume (docs/explore.md §4.1).
+
+    ``tables="optimised"``: each design's table is the table optimiser's for
+    ``table_objective`` (default cost) on the optimisation starts, from its projected table
+    (local search seeded by ``table_seed`` and the design's id, ``restarts`` random
+    restarts); it is then scored on the evaluation starts as a projected one is
+    (docs/explore.md § Optimised tables). The store's identity records the table mode.
     """
     t0 = time.perf_counter()
+    if tables not in TABLE_MODES:
+        raise SensorError(f"--tables must be one of {', '.join(TABLE_MODES)}; got {tables!r}")
+    if tables == "projected" and table_objective is not None:
+        raise SensorError("--table-objective is for --tables optimised")
+    if table_objective is None:
+        table_objective = TableObjective()
+    restarts = RESTARTS if restarts is None else int(restarts)
+    if restarts < 0 or table_seed < 0:
+        raise SensorError("restarts and the table seed must be ≥ 0")
     space = design_space(scn, sensors, actuators, max_sensors=max_sensors,
                          max_actuators=max_actuators)
     objs = parse_objectives(objectives)
@@ -198,6 +216,13 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
 
         reference = default_reference(scn)
     identity = _identity(scn, space, reference)
+    table_run = {"tables": tables}
+    if tables == "optimised":
+        table_run |= {**table_objective.identity(), "table_seed": int(table_seed),
+                      "table_restarts": restarts, "table_exact_limit": EXACT_LIMIT,
+                      "n_optimise": scn.montecarlo.optimise_starts,
+                      "seeds_optimise": scn.seeds.optimise_seed}
+    identity |= table_run
     if workers is not None and workers < 1:
         raise SensorError(f"--workers must be at least 1; got {workers}")
     worker_timeout()  # a bad $CYBERFREE_WORKER_TIMEOUT is refused before the store is made
@@ -208,7 +233,8 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
         try:
             result = _sweep(store, scn, space, objs, reference, out, get_client,
                             hardware=hardware, page=page, progress=progress, t0=t0,
-                            search=search, budget=budget, search_seed=int(search_seed))
+                            search=search, budget=budget, search_seed=int(search_seed),
+                            table_run=table_run, objective=table_objective)
         except EngineLost as err:
             raise EngineLost(f"{err} after {store.count():,} of {planned:,} designs; the "
                              "store keeps them; run the same command to resume") from None
@@ -224,14 +250,23 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
 def _sweep(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
            reference: RasterPolicy, out: Path, get_client, *, hardware: bool, page: bool,
            progress: Progress | None, t0: float, search: str | None = None,
-           budget: int | None = None, search_seed: int = 0) -> ExploreResult:
+           budget: int | None = None, search_seed: int = 0, table_run: dict | None = None,
+           objective: TableObjective | None = None) -> ExploreResult:
     store.set_run({"version": _version(), "scenario_toml": scn.to_toml()})
+    table_run = table_run or {"tables": "projected"}
     _save_inputs(out, scn, reference)
     # failures are scored when asked, and on a store that holds them (so every row does)
     failures = "worst_failure" in objs or store.conn.execute(
         "SELECT 1 FROM designs WHERE worst_failure IS NOT NULL LIMIT 1").fetchone() is not None
     inputs = SweepInputs(scn, space, reference, ideal_reference(scn, "mpc"),
                          scn.montecarlo.n_eval, scn.seeds.eval, failures=failures)
+    if table_run["tables"] == "optimised":
+        inputs = replace(inputs, tables="optimised", objective=objective or TableObjective(),
+                         optimise_ideal=ideal_reference(scn, "mpc",
+                                                        n=table_run["n_optimise"],
+                                                        seed=table_run["seeds_optimise"]),
+                         search_seed=table_run["table_seed"],
+                         restarts=table_run["table_restarts"])
     if search is not None:
         return _search(store, scn, space, objs, inputs, out, get_client, hardware=hardware,
                        page=page, progress=progress, t0=t0, algorithm=search, budget=budget,
@@ -464,6 +499,7 @@ def _report(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str]
         "objectives": list(objs), "designs": int(len(ids)),
         "front_designs": int(front.on_front.sum()), "hypervolume": front.hypervolume,
         "normalisation": norm, "fresh_seed": scn.seeds.eval + FRESH_SEED_OFFSET,
+        **store.table_record(),
         "named": named, "baselines": baselines, **more, "groups": groups})
     if page:
         from ..figures.common import save_figure

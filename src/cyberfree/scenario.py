@@ -165,8 +165,8 @@ class MonteCarlo(_Section):
 
     @property
     def optimise_starts(self) -> int:
-        """Starts the table optimiser scores its tables on (docs/method.md § Optimised
-        tables): ``n_optimise``, else :data:`DEFAULT_N_OPTIMISE`."""
+        """Starts the table optimiser scores its tables on (docs/method.md
+        §16): ``n_optimise``, else :data:`DEFAULT_N_OPTIMISE`."""
         return DEFAULT_N_OPTIMISE if self.n_optimise is None else self.n_optimise
 
 

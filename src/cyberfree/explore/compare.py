@@ -1,5 +1,5 @@
-"""Two sweeps' fronts side by side: ``cyberfree compare STORE STORE`` (docs/explore.md §
-Comparing fronts).
+"""Two sweeps' fronts side by side: ``cyberfree compare STORE STORE`` (docs/explore.md
+§11).
 
 Each store's exact front over the objectives both were ranked on; both hypervolumes taken
 on one normalisation (the union of the two fronts' ideal and nadir points, reference point

@@ -176,7 +176,7 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     ``table_objective`` (default cost) on the optimisation starts, from its projected table
     (local search seeded by ``table_seed`` and the design's id, ``restarts`` random
     restarts); it is then scored on the evaluation starts as a projected one is
-    (docs/explore.md § Optimised tables). The store's identity records the table mode.
+    (docs/explore.md §10). The store's identity records the table mode.
     """
     t0 = time.perf_counter()
     if tables not in TABLE_MODES:

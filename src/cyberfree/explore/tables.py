@@ -1,5 +1,5 @@
-"""One design with an optimised table: ``cyberfree design optimise`` (docs/method.md §
-Optimised tables).
+"""One design with an optimised table: ``cyberfree design optimise`` (docs/method.md
+§16).
 
 The projection of Algorithm 2 gives the starting table; the table optimiser
 (:mod:`cyberfree.synthesis.optimise`) finds the table that minimises the table objective on

@@ -258,7 +258,7 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
     the design figure there. Sensors are validated first, so a
     bad specification computes and writes nothing. ``choose_table(projection)`` (with
     ``design_table="optimised"``) gives the table to build instead, and the record of how
-    it was found (the table optimiser, docs/method.md § Optimised tables).
+    it was found (the table optimiser, docs/method.md §16).
     """
     from ..hardware import check_hardware, design_from_policy
 

@@ -2,7 +2,7 @@
 
 Algorithm 2 fills a design's table by projecting a reference policy, a heuristic; here the
 table itself is the variable and its closed-loop rollouts are the judge (docs/method.md
-§ Optimised tables). A *table objective* is the mean cost J, the K-L divergence to the
+§16). A *table objective* is the mean cost J, the K-L divergence to the
 ideal controller, or J + λ·KL. The search works on any batch scorer (many tables per
 compiled call, :func:`cyberfree.explore.score.score_vectors` for a sweep): exact, every
 table scored, when the tables number at most :data:`EXACT_LIMIT`; else a seeded steepest

@@ -1,6 +1,8 @@
 """Optimised tables against projected ones, and the local search against the exact optimum.
 
     python benchmarks/bench_tables.py [--scenario paper|janus|FILE] [--quality N]
+    python benchmarks/bench_tables.py --scenario janus --skip quality \
+        --designs "1/2,1/3;1/2,1/3,1/5,3/6"
 
 1. Quality: on the first N two-sensor designs of the cell (every actuator) and on
    three-sensor designs with two actuators, where every table can be enumerated, the
@@ -140,7 +142,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenario", default="paper")
     ap.add_argument("--quality", type=int, default=12, help="two-sensor designs to check")
-    ap.add_argument("--designs", default=None, help="named designs (default low,medium,high)")
+    ap.add_argument("--designs", default=None,
+                    help="designs separated by ';' (default low;medium;high)")
     ap.add_argument("--weight", type=float, default=50.0)
     ap.add_argument("--skip", default="", help="comma list of parts to skip: quality,starts")
     args = ap.parse_args()
@@ -162,7 +165,7 @@ def main() -> None:
         for x in s:
             print(f"n_optimise {x['n_optimise']:>4}: eval J {x['eval_cost']:.2f}, KL "
                   f"{x['eval_kl']:.3f}, {x['seconds']:.1f} s, table {x['table']}")
-    names = args.designs.split(",") if args.designs else ["low", "medium", "high"]
+    names = args.designs.split(";") if args.designs else ["low", "medium", "high"]
     out["named"] = rows = named(scn, names, args.weight)
     for x in rows:
         print(f"{x['design']:>7} {x['table']:<26} h {x['h']:.3f} KL {x['kl']:.3f} J "

@@ -280,6 +280,19 @@ BROKEN = [
     (["explore", "--scenario", "{bad}", "--out", "{out}"], "cost.Q"),
     (["export", "--design", "1/2:1", "--out", "{out}"], "Missing argument 'STORE_DIR'"),
     (["export", "{used}", "--design", "1/2:1", "--out", "{out}"], "not an explore store"),
+    (["explore", "--tables", "best", "--out", "{out}"], "--tables"),
+    (["explore", "--table-objective", "kl", "--out", "{out}"], "--tables optimised"),
+    (["explore", "--tables", "optimised", "--table-objective", "cost+kl", "--weight", "-2",
+      "--out", "{out}"], "--weight"),
+    # design optimise, compare
+    (["design", "optimise", "--sensors", "low", "--table-objective", "speed", "--out",
+      "{out}"], "--table-objective"),
+    (["design", "optimise", "--sensors", "low", "--weight", "1", "--out", "{out}"],
+     "--weight is only for"),
+    (["design", "optimise", "--sensors", "9/9", "--out", "{out}"], "9/9"),
+    (["design", "optimise", "--sensors", "medium", "--exact", "--out", "{out}"], "--exact"),
+    (["compare", "{used}"], "Missing argument"),
+    (["compare", "{used}", "{used}", "--figure", "{out}/c.png"], "not an explore store"),
 ]
 
 

@@ -10,7 +10,7 @@ import sqlite3
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from stores import write_inputs
+from stores import design_rows, write_inputs
 
 from cyberfree import paper_scenario
 from cyberfree.cli import main
@@ -196,6 +196,17 @@ def test_explore_optimised_compare_and_refused_resume(files, tmp_path):
     assert len(o) == len(p) == 9 and all(r[2] is not None for r in o)
     assert all(r[2] is None for r in p)
     assert json.loads((opt / "front.json").read_text())["tables"] == "optimised"
+    # export builds the stored (optimised) table and reproduces its scores
+    exp = run("export", opt, "--design", "1/2,1/5:1,4", "--out", tmp_path / "exp", "--json")
+    assert exp.exit_code == 0, exp.output
+    with sqlite3.connect(opt / "designs.sqlite") as conn:
+        (stored,) = conn.execute("SELECT table_json FROM designs WHERE sensors = '1/2,1/5' "
+                                 "AND actuators = '1,4'").fetchone()
+    assert json.loads(exp.output)["table"] == json.loads(stored)
+    # two workers store the same optimised tables and scores as one
+    two = tmp_path / "two"
+    assert run("explore", "--out", two, "--tables", "optimised", *common[:-1], "2").exit_code == 0
+    assert design_rows(two) == design_rows(opt)
     # resuming a store as the other kind is refused in one line
     for store, mode in ((proj, "optimised"), (opt, "projected")):
         again = run("explore", "--out", store, "--tables", mode, *common)

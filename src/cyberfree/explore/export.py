@@ -3,6 +3,7 @@
 The design is rebuilt from what the store recorded (its scenario, libraries and reference
 policy) with the one-design pipeline of :func:`cyberfree.stages.sensors.project_design`,
 and must reproduce the stored table and scores exactly: a store that disagrees is refused.
+A store of optimised tables (``explore --tables optimised``) builds the table it stored.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ def export_stored(store_dir: str | Path, design: str, out: str | Path) -> dict:
     store = Store.open(store_dir)
     try:
         row = store.design(design_id)
+        tables = store.table_record()
     finally:
         store.close()
     if row is None:
@@ -60,9 +62,19 @@ def export_stored(store_dir: str | Path, design: str, out: str | Path) -> dict:
     if bin(s_mask).count("1") > MAX_SENSORS:
         raise StoreError(f"--design {design}: export builds designs of at most {MAX_SENSORS} "
                          "sensors (the logic minimiser's limit); its scores are in the store")
+    choose = None
+    if row is not None and tables["tables"] == "optimised":  # the table the sweep chose
+        stored = {int(c): int(m) for c, m in json.loads(row["table_json"]).items()}
+        record = {**tables, "method": "stored", "optimise_mean_cost": row["optimise_mean_cost"],
+                  "optimise_kl_nats": row["optimise_kl_nats"]}
+
+        def choose(_projection):
+            return stored, record
     built = project_design(scn, list(space.sensors_of(s_mask)), reference,
                            modes=space.modes_of(a_mask), out=out, name=space.label(design_id),
-                           reference_label=str(Path(store_dir) / "reference.npz"))
+                           reference_label=str(Path(store_dir) / "reference.npz"),
+                           design_table="one_pass" if choose is None else "optimised",
+                           choose_table=choose)
     table = {str(int(c)): int(built.table[int(c)]) for c in built.projection.codes}
     ev = built.evaluation
     same = (table == json.loads(row["table_json"]) and ev.mean_cost == row["mean_cost"]

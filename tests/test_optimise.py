@@ -179,14 +179,18 @@ def test_bad_input_is_one_line_and_exit_2(files, tmp_path, args, word):
     assert not (tmp_path / "o").exists()
 
 
-def test_explore_optimised_compare_and_refused_resume(files, tmp_path):
-    common = ["--scenario", files / "small.toml", "--reference", files / "policy.npz",
-              *LIBRARY, "--workers", "1"]
-    opt, proj = tmp_path / "opt", tmp_path / "proj"
-    res = run("explore", "--out", opt, "--tables", "optimised", "--table-objective", "cost",
-              *common, "--json")
-    assert res.exit_code == 0, res.output
-    assert run("explore", "--out", proj, *common).exit_code == 0
+def test_explore_optimised_compare_and_refused_resume(files, tiny, tmp_path):
+    from cyberfree.explore import explore
+
+    lib = {"sensors": "1/2,1/5", "actuators": "1,4", "hardware": False, "page": False,
+           "reference": default_reference(paper_scenario())}
+    opt, proj, two = tmp_path / "opt", tmp_path / "proj", tmp_path / "two"
+    res = explore(tiny, opt, workers=1, tables="optimised",
+                  table_objective=table_objective("cost"), **lib)
+    explore(tiny, proj, workers=1, **lib)
+    # two workers store the same optimised tables and scores as one
+    explore(tiny, two, workers=2, tables="optimised", **lib)
+    assert design_rows(two) == design_rows(opt) and res.designs == 9
     with sqlite3.connect(opt / "designs.sqlite") as conn:
         o = conn.execute("SELECT id, mean_cost, optimise_mean_cost, table_json FROM designs "
                          "ORDER BY id").fetchall()
@@ -196,6 +200,13 @@ def test_explore_optimised_compare_and_refused_resume(files, tmp_path):
     assert len(o) == len(p) == 9 and all(r[2] is not None for r in o)
     assert all(r[2] is None for r in p)
     assert json.loads((opt / "front.json").read_text())["tables"] == "optimised"
+    # resuming a store as the other kind is refused in one line, before any work
+    common = ["--scenario", files / "small.toml", "--reference", files / "policy.npz",
+              *LIBRARY, "--workers", "1"]
+    for store, mode in ((proj, "optimised"), (opt, "projected")):
+        again = run("explore", "--out", store, "--tables", mode, *common)
+        assert again.exit_code == 2 and len(again.output.strip().splitlines()) == 1
+        assert "tables" in again.output
     # export builds the stored (optimised) table and reproduces its scores
     exp = run("export", opt, "--design", "1/2,1/5:1,4", "--out", tmp_path / "exp", "--json")
     assert exp.exit_code == 0, exp.output
@@ -203,15 +214,6 @@ def test_explore_optimised_compare_and_refused_resume(files, tmp_path):
         (stored,) = conn.execute("SELECT table_json FROM designs WHERE sensors = '1/2,1/5' "
                                  "AND actuators = '1,4'").fetchone()
     assert json.loads(exp.output)["table"] == json.loads(stored)
-    # two workers store the same optimised tables and scores as one
-    two = tmp_path / "two"
-    assert run("explore", "--out", two, "--tables", "optimised", *common[:-1], "2").exit_code == 0
-    assert design_rows(two) == design_rows(opt)
-    # resuming a store as the other kind is refused in one line
-    for store, mode in ((proj, "optimised"), (opt, "projected")):
-        again = run("explore", "--out", store, "--tables", mode, *common)
-        assert again.exit_code == 2 and len(again.output.strip().splitlines()) == 1
-        assert "tables" in again.output
     fig = tmp_path / "both.png"
     cmp = run("compare", opt, proj, "--figure", fig, "--json")
     assert cmp.exit_code == 0, cmp.output

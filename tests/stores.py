@@ -23,8 +23,8 @@ def start_cli(args: list, env: dict | None = None) -> subprocess.Popen:
 
 def stored_sets(store: Path) -> int:
     """Sensor sets the store has marked (0 before it exists)."""
-    try:
-        with sqlite3.connect(store / "designs.sqlite") as conn:
+    try:  # read-only: polling must never create an empty file where the store will be
+        with sqlite3.connect(f"file:{store / 'designs.sqlite'}?mode=ro", uri=True) as conn:
             return int(conn.execute("SELECT COUNT(*) FROM sets").fetchone()[0])
     except sqlite3.Error:
         return 0

@@ -185,10 +185,12 @@ def design() -> None:
 
 # Each command lives in its own module; the groups above own the names.
 from .actuation_first import command as _actuation_first  # noqa: E402
+from .explore import compare_command as _compare  # noqa: E402
 from .explore import explore_command as _explore  # noqa: E402
 from .explore import export_command as _export  # noqa: E402
 from .learn import command as _learn  # noqa: E402
 from .noise import score_command as _score  # noqa: E402
+from .optimise import optimise_command as _optimise  # noqa: E402
 from .scenario import group as _scenario  # noqa: E402
 from .sensing_first import command as _sensing_first  # noqa: E402
 from .sensors import project_command as _project_sensors  # noqa: E402
@@ -196,6 +198,7 @@ from .sensors import sensors_command as _sensors  # noqa: E402
 
 main.add_command(_sensors)
 main.add_command(_explore)
+main.add_command(_compare)
 main.add_command(_export)
 main.add_command(_score)
 main.add_command(_scenario)
@@ -203,6 +206,7 @@ design.add_command(_actuation_first)
 design.add_command(_project_sensors)
 design.add_command(_sensing_first)
 design.add_command(_learn)
+design.add_command(_optimise)
 
 
 if __name__ == "__main__":  # pragma: no cover

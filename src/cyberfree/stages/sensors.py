@@ -137,6 +137,7 @@ class SensorDesign:
     reference: str = "actuation_first"
     seconds: float = 0.0
     hardware: Any = field(default=None, repr=False)  # hardware.HardwareCheck
+    optimisation: Mapping[str, Any] | None = None  # how an optimised table was found
 
     @property
     def sensors(self) -> tuple[Comparator, ...]:
@@ -165,7 +166,10 @@ class SensorDesign:
     @property
     def time_to_goal_cost(self) -> float | None:
         """Closed-loop time-to-goal cost of the design over the projection's starts (None
-        for a table that no projection made)."""
+        for a table that no projection made, or an optimised one: the projection did not
+        run it)."""
+        if self.design_table == "optimised":
+            return None
         p = self.projection
         if not isinstance(p, ProjectionResult):
             return None
@@ -232,6 +236,8 @@ class SensorDesign:
                 "changed_regions": sum(int(one[int(c)] != p.table[int(c)]) for c in p.codes),
                 "entropy_nats": it.entropy_nats, "kl_nats": it.kl_nats,
                 "mean_cost": it.mean_cost, "mean_final_distance": it.mean_final_distance}
+        if self.optimisation is not None:
+            out["optimisation"] = dict(self.optimisation)
         if self.files:
             out["files"] = {k: relative_path(v, root) for k, v in self.files.items()}
         return out
@@ -243,7 +249,9 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
                    n_per_region: int | None = None, seed: int | None = None,
                    iterate: bool = False, max_rounds: int = 10, design_table: str = "one_pass",
                    eval_reference: str | None = "mpc", figures: bool = True, bench: bool = True,
-                   reference_label: str | None = None) -> SensorDesign:
+                   reference_label: str | None = None,
+                   choose_table: Callable[[ProjectionResult], tuple[Mapping[int, int], Mapping]]
+                   | None = None) -> SensorDesign:
     """Project ``reference`` onto ``sensors_spec`` and turn the result into hardware.
 
     Paper Alg. 2; docs/method.md §8, §9. ``reference`` defaults to Algorithm 1's final policy;
@@ -258,13 +266,18 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
     With ``out``, writes the hardware exports (design.json, both Verilog forms + bench,
     fabrication.json, design.nt, decision diagram and circuit SVGs), projection.json and
     the design figure there. Sensors are validated first, so a
-    bad specification computes and writes nothing.
+    bad specification computes and writes nothing. ``choose_table(projection)`` (with
+    ``design_table="optimised"``) gives the table to build instead, and the record of how
+    it was found (the table optimiser, docs/method.md §17).
     """
     t0 = time.perf_counter()
     sensors = parse_sensors(sensors_spec, scn) if isinstance(sensors_spec, str) else \
         parse_sensors(list(sensors_spec), scn)
-    if design_table not in ("one_pass", "iterated"):
-        raise ValueError(f"design_table must be 'one_pass' or 'iterated'; got {design_table!r}")
+    if design_table not in ("one_pass", "iterated", "optimised"):
+        raise ValueError("design_table must be 'one_pass', 'iterated' or 'optimised'; got "
+                         f"{design_table!r}")
+    if (design_table == "optimised") != (choose_table is not None):
+        raise ValueError("design_table='optimised' goes with choose_table, and only it")
     if design_table == "iterated" and not iterate:
         raise ValueError("design_table='iterated' needs iterate=True")
     label = reference_label or ("actuation_first" if reference is None
@@ -278,24 +291,30 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
                   iterate=iterate, max_rounds=max_rounds)
     ref = ideal_reference(scn, eval_reference) if eval_reference else None
     table = dict(res.table) if design_table == "iterated" else dict(res.history[0])
+    optimisation = None
+    if choose_table is not None:
+        chosen, optimisation = choose_table(res)
+        table = {int(c): int(m) for c, m in chosen.items()}
     ev_it = None
     if iterate and design_table != "iterated":
         ev_it = evaluate(scn, res.policy, name=f"{name} (iterated)", reference=ref)
     return table_design(scn, res, table, name=name, design_table=design_table, reference=ref,
                         reference_label=label, out=out, figures=figures, bench=bench, t0=t0,
                         iterated_evaluation=ev_it, iterated_is_design=iterate
-                        and design_table == "iterated")
+                        and design_table == "iterated", optimisation=optimisation)
 
 
 def table_design(scn: Scenario, record, table: Mapping[int, int], *, name: str,
                  design_table: str, reference, reference_label: str,
                  out: str | Path | None = None, figures: bool = True, bench: bool = True,
                  t0: float | None = None, iterated_evaluation: Evaluation | None = None,
-                 iterated_is_design: bool = False) -> SensorDesign:
+                 iterated_is_design: bool = False, optimisation: Mapping | None = None
+                 ) -> SensorDesign:
     """A table over the regions of ``record.sensors`` (``record``: the projection or the
     learning that made it, with its ``sensors`` and candidate ``modes``) turned into a
     scored, built design: evaluation against ``reference`` (h, KL, cost, final distance),
-    minimised logic, gate counts, bench, closed-loop re-check, exports into ``out``."""
+    minimised logic, gate counts, bench, closed-loop re-check, exports into ``out``;
+    ``optimisation`` the table optimiser's record when it chose the table."""
     from ..hardware import check_hardware, design_from_policy
 
     t0 = time.perf_counter() if t0 is None else t0
@@ -314,7 +333,8 @@ def table_design(scn: Scenario, record, table: Mapping[int, int], *, name: str,
                           logic=logic, gates=hw.gates, recheck=recheck,
                           iterated_evaluation=ev if iterated_is_design else iterated_evaluation,
                           bench_passed=hw.bench_passed, reference=reference_label,
-                          seconds=time.perf_counter() - t0, hardware=hw)
+                          seconds=time.perf_counter() - t0, hardware=hw,
+                          optimisation=optimisation)
     if out is not None:
         design = replace(design, files=write_design(design, out, figures=figures))
     return design

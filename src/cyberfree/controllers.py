@@ -10,7 +10,6 @@ import numpy as np
 
 from . import kernels as K
 from .models.base import ModelError
-from .models.point import PointCell
 from .policies import FixedMode, Plan, Policy, mode_actuators
 from .scenario import Scenario
 
@@ -30,7 +29,7 @@ class MPC(Policy):
     rule: Literal["exhaustive", "mig"] = "exhaustive"
 
     def plan(self, scn: Scenario) -> Plan:
-        if self.rule == "mig" and not isinstance(scn.cell_model, PointCell):
+        if self.rule == "mig" and not scn.cell_model.exact_insertion_gradient:
             raise ModelError(f"MPC rule 'mig' (SAC-style) is the point cell's; use the "
                              f"exhaustive MPC() with the {scn.cell_model.kind} cell")
         acts = mode_actuators(scn)
@@ -135,7 +134,7 @@ def _mig_method(cell, method: str) -> str:
     if method not in ("auto", "adjoint", "jacobian", "cost"):
         raise ValueError(f"method must be 'auto', 'adjoint', 'jacobian' or 'cost'; "
                          f"got {method!r}")
-    point = isinstance(cell, PointCell)
+    point = cell.exact_insertion_gradient
     if method == "auto":
         return "adjoint" if point else ("jacobian" if cell.jacobian is not None else "cost")
     if method == "adjoint" and not point:

@@ -20,7 +20,6 @@ import numpy as np
 
 from ..interrupt import Interrupted
 from ..metrics import evaluate, ideal_evaluation, ideal_reference
-from ..models.point import PointCell
 from ..policies import FixedMode, RasterPolicy
 from ..scenario import Scenario
 from ..sensors import NAMED_DESIGNS, SensorError, parse_sensors
@@ -121,7 +120,7 @@ def _named_designs(scn: Scenario, space: DesignSpace) -> dict[str, int | None]:
     """Design id of the paper's low / medium / high with every library actuator (None when
     the space cannot form it); none for a cell other than the paper's (they are its
     designs)."""
-    if not isinstance(scn.cell_model, PointCell):
+    if not scn.cell_model.paper_designs:
         return {}
     index = {c: k for k, c in enumerate(space.sensors)}
     full_a = (1 << len(space.actuators)) - 1

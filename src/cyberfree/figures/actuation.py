@@ -11,7 +11,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Patch
 
-from ..models.point import PointCell
 from ..scenario import Scenario
 from ..synthesis.chattering import ChatteringResult
 from ..synthesis.line_search import ActuationFirstResult, MigProfile
@@ -25,7 +24,7 @@ _LEVELS = ("(a) minimum complexity", "(b) low complexity", "(c) high complexity"
 def _mode_legend(fig, scn: Scenario) -> None:
     """A legend of the mode colours by name, for a cell whose modes are not the numbered
     sources the workspace shows (the point cell's σn attracts to source n)."""
-    if isinstance(scn.cell_model, PointCell):
+    if scn.cell_model.modes_are_sources:
         return
     names = scn.cell_model.mode_names(scn)
     handles = [Patch(facecolor=MODE_COLORS.get(i, "#7f7f7f"), edgecolor="k", lw=0.5,
@@ -145,7 +144,7 @@ def plot_iterates(scn: Scenario, result: ActuationFirstResult,
     fig.suptitle(f"Algorithm 1 iterates — stopped: {result.stop_reason.value}",
                  fontsize=10)
     _mode_legend(fig, scn)
-    bottom = 0.01 if isinstance(scn.cell_model, PointCell) else 0.5 / fig.get_figheight()
+    bottom = 0.01 if scn.cell_model.modes_are_sources else 0.5 / fig.get_figheight()
     # fixed margins: tight_layout over 6·n axes costs more than the drawing
     fig.subplots_adjust(left=0.6 / fig.get_figwidth(), right=0.99, bottom=bottom,
                         top=1 - 0.55 / fig.get_figheight(), wspace=0.08, hspace=0.2)

@@ -94,6 +94,15 @@ class CellModel(ABC):
     reading: ClassVar[Callable[..., float] | None] = None
     #: a mode row may be any attraction point (sensing first, continuous MPC)
     continuous_actuation: ClassVar[bool] = False
+    #: the insertion gradient has a hand-derived exact adjoint (the ``adjoint`` method and
+    #: the SAC-style MPC rule ``mig``, docs/method.md §3)
+    exact_insertion_gradient: ClassVar[bool] = False
+    #: mode n attracts the cell to source n, so the workspace's numbered sources name the
+    #: modes (no legend of mode names in the figures)
+    modes_are_sources: ClassVar[bool] = False
+    #: the paper's cell: its named designs (low, medium, high) are located in a design
+    #: space, and Algorithm 1 runs at rest as the paper does
+    paper_designs: ClassVar[bool] = False
     #: noise keys of the ``[noise]`` table the model reads, besides ``sensor`` and ``fail``
     noise_keys: ClassVar[tuple[str, ...]] = ("diffusion",)
 
@@ -141,6 +150,12 @@ class CellModel(ABC):
         """The coordinates past the position of ``n`` starts (n, d − 2); zeros by default
         (no draw, so a model at rest keeps the random stream of the position draws)."""
         return np.zeros((n, self.dim - 2))
+
+    def sample_moving(self, scn: ScenarioView, rng: np.random.Generator, n: int
+                      ) -> np.ndarray:
+        """The coordinates past the position of ``n`` cells in motion (the chattering
+        policy's samples, docs/method.md §6.3); :meth:`sample_rest` by default."""
+        return np.asarray(self.sample_rest(rng, n), dtype=np.float64)
 
     def mode_uses(self, scn: ScenarioView) -> list[frozenset[int]]:
         """The actuators (1-based) each mode needs, in row order; σ0 needs none. By default

@@ -73,6 +73,9 @@ class PointCell(CellModel):
     noise = point_noise
     jacobian = point_jacobian
     continuous_actuation = True
+    exact_insertion_gradient = True
+    modes_are_sources = True
+    paper_designs = True
 
     def actuator_labels(self, scn: ScenarioView) -> tuple[str, ...]:
         return tuple(f"source {i}" for i in range(1, scn.n_sources + 1))
@@ -89,6 +92,12 @@ class PointCell(CellModel):
     def step_parameters(self, scn: ScenarioView, noise: NoiseModel) -> np.ndarray:
         return np.array([scn.dt, scn.dynamics.vmax, scn.dynamics.eps,
                          math.sqrt(2.0 * noise.diffusion * scn.dt)])
+
+    def sample_moving(self, scn: ScenarioView, rng: np.random.Generator, n: int
+                      ) -> np.ndarray:
+        """Velocities uniform in [−vmax, vmax]² (Fig. 4; the starts are at rest)."""
+        vmax = scn.dynamics.vmax
+        return rng.uniform(-vmax, vmax, (n, 2))
 
     def broken_rows(self, scn: ScenarioView, rows: np.ndarray, fail: Sequence[int]) -> np.ndarray:
         """Every row attracting to a broken source's position has weight 0 (no force)."""

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..metrics import Evaluation, Reference, evaluate, ideal_reference
-from ..models.point import PointCell
 from ..policies import RasterPolicy
 from ..scenario import Scenario
 from ..simulate import rollout, rollout_with
@@ -83,10 +82,7 @@ def hold_then_follow_costs(scn: Scenario, follow: RasterPolicy, states: np.ndarr
 def _sample_rest(scn: Scenario, rng: np.random.Generator, n: int) -> np.ndarray:
     """The coordinates past the position of ``n`` cells: the paper cell's velocity uniform in
     ``[−vmax, vmax]²`` (Fig. 4; its starts are at rest), another model's ``sample_rest``."""
-    if isinstance(scn.cell_model, PointCell):
-        vmax = scn.dynamics.vmax
-        return rng.uniform(-vmax, vmax, (n, 2))
-    return np.asarray(scn.cell_model.sample_rest(rng, n), dtype=np.float64)
+    return scn.cell_model.sample_moving(scn, rng, n)
 
 
 def chattering_policy(scn: Scenario, follow: RasterPolicy, *,

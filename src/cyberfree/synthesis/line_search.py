@@ -26,7 +26,6 @@ import numpy as np
 from ..cache import cache_dir
 from ..controllers import mode_insertion_gradient
 from ..metrics import Evaluation, Reference, evaluate, ideal_reference
-from ..models.point import PointCell
 from ..policies import Policy, RasterPolicy
 from ..scenario import Scenario
 from ..simulate import initial_conditions, rollout
@@ -318,7 +317,7 @@ def actuation_first(
               "max_iter": max_iter, "n_line_search": scn.montecarlo.n_line_search,
               "seed_line_search": scn.seeds.line_search, "n_eval": reference.n,
               "seed_eval": reference.seed, "reference": reference.controller}
-    if not isinstance(scn.cell_model, PointCell):  # the paper's cell: at rest, as the paper
+    if not scn.cell_model.paper_designs:  # the paper's cell: at rest, as the paper
         params["n_rest"] = len(rest)
 
     J = objective(policy)

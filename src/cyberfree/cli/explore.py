@@ -103,7 +103,7 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
     from ..explore.engine import EngineError, EngineLost
     from ..explore.store import StoreError
     from ..explore.sweep import explore
-    from .sensors import load_reference
+    from .sensors import reference_or_none
 
     if tables not in ("projected", "optimised"):
         raise InputError(f"--tables must be projected or optimised; got {tables!r}")
@@ -117,11 +117,7 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
         raise InputError(f"--workers must be at least 1; got {workers}")
     if budget is not None and search is None:
         raise InputError("--budget is for --search; an exhaustive sweep scores every design")
-    ref = None
-    if reference is not None:
-        if not reference.is_file():
-            raise InputError(f"--reference {reference}: no such file")
-        ref = load_reference(reference)
+    ref = reference_or_none(reference)
     try:
         with _Bar() as bar:
             result = explore(scn, out, sensors=sensors, actuators=actuators,

@@ -52,7 +52,7 @@ def optimise_command(sensors, actuators, table_obj, weight, seed, exact, referen
     from ..explore.tables import optimise_design
     from ..sensors import parse_sensors
     from ..synthesis.optimise import OptimiseError
-    from .sensors import load_reference
+    from .sensors import reference_or_none
 
     objective = table_objective_of(table_obj, weight)
     scn = load_scenario(scenario)
@@ -60,11 +60,7 @@ def optimise_command(sensors, actuators, table_obj, weight, seed, exact, referen
     if seed < 0:
         raise InputError(f"--seed must be ≥ 0; got {seed}")
     check_out_dir(out)
-    ref = None
-    if reference is not None:
-        if not reference.is_file():
-            raise InputError(f"--reference {reference}: no such file")
-        ref = load_reference(reference)
+    ref = reference_or_none(reference)
     try:
         res = optimise_design(scn, sensors, actuators, objective=objective, seed=seed,
                               exact=True if exact else None, reference=ref, out=out)

@@ -36,6 +36,15 @@ def sensors_command(scenario, as_json) -> None:
         click.echo(f"{name:>7}: {n} regions")
 
 
+def reference_or_none(path: Path | None):
+    """The ``--reference`` policy, None when the option is not given."""
+    if path is None:
+        return None
+    if not path.is_file():
+        raise InputError(f"--reference {path}: no such file")
+    return load_reference(path)
+
+
 def load_reference(path: Path):
     import zipfile
 
@@ -69,11 +78,7 @@ def project_command(sensors, reference, out, iterate, scenario, as_json) -> None
     scn = load_scenario(scenario)
     parse_sensors(sensors, scn)  # reject a bad list before any work or output
     check_out_dir(out)
-    ref = None
-    if reference is not None:
-        if not reference.is_file():
-            raise InputError(f"--reference {reference}: no such file")
-        ref = load_reference(reference)
+    ref = reference_or_none(reference)
     design = project_design(scn, sensors, ref, out=out, iterate=iterate,
                             design_table="iterated" if iterate else "one_pass",
                             reference_label=None if ref is None else str(reference))

@@ -124,6 +124,18 @@ def _draw_lines(t: _Text, indent: int, nz: int, ctr0: str) -> None:
             t(indent, f"Z[{a}, lane] = normal_pair(keys[lane], {ctr})[0]")
 
 
+def _rows_and_draws(t: _Text, indent: int, k: int, nz: int, drawn: bool) -> None:
+    """Gather every lane's applied row into ``R`` (the step loop is then arithmetic) and,
+    when ``drawn``, its step's normal draws into ``Z``."""
+    t(indent, "for lane in range(BLOCK):  # gather the applied rows",
+      "    a = np.uint32(acc[lane])",
+      *[f"    R[{j}, lane] = prows[a, {j}]" for j in range(k)])
+    if drawn:
+        t(indent, "if draws:",
+          "    for lane in range(BLOCK):")
+        _draw_lines(t, indent + 2, nz, "ctr")
+
+
 def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: str,
              noisy: bool, has_noise: bool, has_reading: bool) -> None:
     """One rollout: policy ``raster`` | ``region`` | ``mpc``, quiet or noisy world."""
@@ -261,14 +273,8 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "        acc[lane] = oacts[lane] if co[lane] == ocodes[lane] else acc[lane]",
       "if k < nhold:",
       "    for lane in range(BLOCK):",
-      "        acc[lane] = hl[lane] if hl[lane] >= 0 else acc[lane]",
-      "for lane in range(BLOCK):  # gather the applied rows: the step loop is arithmetic",
-      "    a = np.uint32(acc[lane])",
-      *[f"    R[{j}, lane] = prows[a, {j}]" for j in range(k)])
-    if noisy and has_noise:
-        t(4, "if draws:",
-          "    for lane in range(BLOCK):")
-        _draw_lines(t, 6, nz, "ctr")
+      "        acc[lane] = hl[lane] if hl[lane] >= 0 else acc[lane]")
+    _rows_and_draws(t, 4, k, nz, noisy and has_noise)
     _steps(t, 4, d, nz, noisy and has_noise, _tuple([f"R[{j}, lane]" for j in range(k)]))
     t(4, "if do_traj:",
       "    for lane in range(m):",
@@ -582,14 +588,8 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "else:",
       "    for lane in range(BLOCK):",
       "        acc[lane] = table[node_of(rd[lane], direct, node_keys, node_vals, node_shift,",
-      "                                  n_nodes)]",
-      "for lane in range(BLOCK):  # gather the applied rows: the step loop is arithmetic",
-      "    a = np.uint32(acc[lane])",
-      *[f"    R[{j}, lane] = prows[a, {j}]" for j in range(k)])
-    if noisy and has_noise:
-        t(2, "if draws:",
-          "    for lane in range(BLOCK):")
-        _draw_lines(t, 4, nz, "ctr")
+      "                                  n_nodes)]")
+    _rows_and_draws(t, 2, k, nz, noisy and has_noise)
     for diag_v in (True, False):
         t(2, f"if {'' if diag_v else 'not '}diag:",
           "    for lane in range(BLOCK):",

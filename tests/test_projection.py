@@ -126,7 +126,7 @@ def test_iterated_projection_keeps_the_one_pass_table(scn, reference):
     assert it.table_costs[it.chosen_round - 1] == min(it.table_costs)
     assert one.chosen_round == 1 and one.rounds == 1 and not one.converged
     # round k + 1 scored round k's table as a design: check one against a direct rollout
-    from cyberfree.simulate import rollout as run
+    from cyberfree.simulate import rollout_with as run
 
     direct = run(scn, RegionPolicy(one.sensors, dict(one.table)),
                  stratified_starts(scn, one.sensors, 15, scn.seeds.projection),

@@ -526,6 +526,7 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "        keys = np.empty(BLOCK, np.uint64)",
       "        ld = np.zeros((npad, BLOCK))",
       "        cb = np.zeros(BLOCK, np.int64)",
+      "        ln = np.zeros((npad, BLOCK))",
       "        rd = np.zeros(BLOCK, np.int64)",
       "        prev = np.zeros(BLOCK, np.int64)",
       "        run = np.zeros(BLOCK, np.int64)",
@@ -534,18 +535,18 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "        tdir = modes[tb][direct]  # code → mode in one gather where codes index directly",
       "        for b in range(nblocks):",
       "            full[tb] |= _score_block(",
-      "                S, R, Z, Js, keys, ld, cb, rd, prev, run, acc, hb, tdir, b * BLOCK, tb,",
-      "                starts, nidx, skey, sensor, draws, stride, steps, dt, eps2, pt, sens,",
+      "                S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb, tdir, b * BLOCK,",
+      "                tb, starts, nidx, skey, sensor, draws, stride, steps, dt, eps2, pt, sens,",
       "                modes[tb], direct, node_keys, node_vals, node_shift, n_nodes, k_bits,",
       "                pair_shift, src, prows, goal, Q, P1, diag, hbox, hist[tb].reshape(-1),",
       "                gy, pair_keys[tb], pair_counts[tb], cost[tb], final[tb])",
       "    return cost, final, hist, pair_keys, pair_counts, full", "", "")
     t(0, "@njit(cache=True, error_model='numpy')",
-      "def _score_block(S, R, Z, Js, keys, ld, cb, rd, prev, run, acc, hb, tdir, i0, tb, starts,",
-      "                 nidx, skey, sensor, draws, stride, steps, dt, eps2, par, sens, table,",
-      "                 direct, node_keys, node_vals, node_shift, n_nodes, k_bits, pair_shift,",
-      "                 src, prows, goal, Q, P1, diag, hbox, hist, gy, pkeys, pcounts, cost,",
-      "                 final):",
+      "def _score_block(S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb, tdir, i0, tb,",
+      "                 starts, nidx, skey, sensor, draws, stride, steps, dt, eps2, par, sens,",
+      "                 table, direct, node_keys, node_vals, node_shift, n_nodes, k_bits,",
+      "                 pair_shift, src, prows, goal, Q, P1, diag, hbox, hist, gy, pkeys,",
+      "                 pcounts, cost, final):",
       '    """One block of lanes of one table; True when its transition slots ran out."""',
       "    n = starts.shape[0]",
       "    nsrc = src.shape[0]",
@@ -572,10 +573,14 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "for k in range(steps):",
       "    ctr = np.uint64(k * stride)")
     if noisy:
-        t(2, "if sensor > 0.0:  # the cell acts on what it reads: noisy readings of the state")
-        _read_all(t, 3, has_reading, st, nsrc)
-        t(3, "block_receptor_noise(ld, nsrc, keys, ctr, sensor)",
-          "block_codes(ld, sens, rd)")
+        # the cell acts on what it reads: the state's readings (in ld since the step that
+        # reached it) with the receptor noise of this step
+        t(2, "if sensor > 0.0:",
+          "    for u in range(ld.shape[0]):",
+          "        for lane in range(BLOCK):",
+          "            ln[u, lane] = ld[u, lane]",
+          "    block_receptor_noise(ln, nsrc, keys, ctr, sensor)",
+          "    block_codes(ln, sens, rd)")
         t(2, "else:",
           "    for lane in range(BLOCK):",
           "        rd[lane] = cb[lane]")

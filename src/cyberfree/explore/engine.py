@@ -87,14 +87,15 @@ def engine(workers: int | None = None, scheduler: str | None = None) -> Iterator
         except (OSError, TimeoutError, ValueError) as err:
             raise EngineError(f"--scheduler {scheduler}: no Dask scheduler answered within "
                               f"{CONNECT_TIMEOUT:g} s ({type(err).__name__})") from None
-        try:
-            # a lost scheduler is told in one line; so is a Ctrl-C inside a scheduler call,
-            # whose cancelled call the event loop's thread logs (tornado's logger)
-            with _quiet_logs("distributed.client", "tornado.application"):
+        # a lost scheduler is told in one line; so is a Ctrl-C inside a scheduler call,
+        # whose cancelled call the event loop's thread logs (tornado's logger); closing
+        # cancels the client's attempts to reconnect, which log too
+        with _quiet_logs("distributed.client", "tornado.application"):
+            try:
                 yield client
-        finally:
-            with sigint_ignored(), _quiet_logs():
-                client.close(timeout=CONNECT_TIMEOUT)
+            finally:
+                with sigint_ignored(), _quiet_logs():
+                    client.close(timeout=CONNECT_TIMEOUT)
         return
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
@@ -127,7 +128,10 @@ def engine(workers: int | None = None, scheduler: str | None = None) -> Iterator
 def _quiet_logs(*names: str) -> Iterator[None]:
     """Dask's own complaints silenced (``distributed`` by default), where an engine that
     lost part of itself would log them (the run's one line says what happened)."""
-    logs = [logging.getLogger(name) for name in names or ("distributed",)]
+    if not names:  # Dask's config gives some children levels of their own
+        names = ("distributed", *(n for n in logging.root.manager.loggerDict
+                                  if n.startswith("distributed.")))
+    logs = [logging.getLogger(name) for name in names]
     old = [log.level for log in logs]
     for log in logs:
         log.setLevel(logging.CRITICAL)
@@ -249,6 +253,9 @@ def run_tasks(client: Any, fn: Callable, shared: Any, items: Sequence[Any],
                         result = fut.result()
                     except CancelledError:  # its data went with a worker: run it again
                         again.append(k)
+                        continue
+                    except OSError:  # the scheduler's connection closed as it came back
+                        again.append(k)  # the check below says whether it is gone
                         continue
                     on_result(todo.pop(k), result)
                 elif fut.status == "error" and not isinstance(fut.exception(), KilledWorker):

@@ -92,3 +92,21 @@ def test_one_bit_switch_matches_a_plain_simulation(scn):
 def test_bad_memory_is_refused(scn, bits, table, rule):
     with pytest.raises(ValueError, match=rule):
         MemoryPolicy(cf.parse_sensors("low", scn), table, bits)
+
+
+def test_fsm_nodes_are_region_memory_pairs(scn):
+    """h of a design whose memory stays 0 is the region table's h; a used bit splits the
+    regions into (region, memory) nodes, twice as many, and the entropy counts them."""
+    sensors = cf.parse_sensors("1/2,1/5", scn)
+    region = cf.RegionPolicy(sensors, {c: 1 + c % 4 for c in range(4)})
+    a = cf.evaluate(scn, region, reference=None, n=60, seed=3)
+    b = cf.evaluate(scn, _as_memory(region, 0), reference=None, n=60, seed=3)
+    assert a.entropy == b.entropy
+    unused = cf.evaluate(scn, _as_memory(region, 1), reference=None, n=60, seed=3).entropy
+    assert unused.nats == a.entropy.nats and unused.nodes == 2 * a.entropy.nodes
+    table = {(c, m): ((1, 1) if m == 0 and c != 0 else (4, 1)) for c in range(4)
+             for m in range(2)}
+    switch = MemoryPolicy(sensors, table, 1)
+    ev = cf.evaluate(scn, switch, reference=None, n=60, seed=3)
+    assert ev.entropy.nodes == 2 * a.entropy.nodes
+    assert ev.entropy.visited_nodes > a.entropy.visited_nodes and ev.entropy.nats > 0

@@ -13,6 +13,7 @@ from .cache import cache_dir
 from .policies import (
     ContinuousRegionPolicy,
     FixedMode,
+    MemoryPolicy,
     Policy,
     RasterPolicy,
     RegionPolicy,
@@ -104,11 +105,26 @@ def raster_components(modes: np.ndarray) -> tuple[np.ndarray, int]:
     return labels, total
 
 
-def fsm_nodes(policy: Policy, scn: Scenario, positions: np.ndarray) -> tuple[np.ndarray, int]:
+def fsm_nodes(policy: Policy, scn: Scenario, positions: np.ndarray,
+              memory: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """FSM node of every position and the policy's node count, or raise for no FSM.
 
-    Nodes are the sensor regions of a region policy and the equal-mode areas of a raster.
+    Nodes are the sensor regions of a region policy, the equal-mode areas of a raster, and
+    the (region, memory state) pairs of a policy with memory, whose ``memory`` (n, T − 1)
+    is the state read at each step (docs/method.md §5.1).
     """
+    if isinstance(policy, MemoryPolicy):
+        if memory is None:
+            raise TypeError("a policy with memory needs its memory states for FSM nodes")
+        codes = policy.codes(scn, positions)
+        m = policy.n_memory
+        mem = np.empty(codes.shape, np.int64)
+        mem[:, :-1] = memory
+        # the state after the last step, which no step reads: the table's next state
+        last = mem[:, -2] if codes.shape[1] > 1 else np.zeros(len(codes), np.int64)
+        mnext = policy.plan(scn).mnext
+        mem[:, -1] = mnext[codes[:, -2] * m + last] if codes.shape[1] > 1 else 0
+        return codes * m + mem, _region_count(scn, policy) * m
     if isinstance(policy, FixedMode):
         return np.zeros(np.shape(positions)[:-1], np.int64), 1
     if isinstance(policy, RasterPolicy):
@@ -123,14 +139,17 @@ def fsm_nodes(policy: Policy, scn: Scenario, positions: np.ndarray) -> tuple[np.
     raise TypeError(f"{type(policy).__name__} has no finite state machine")
 
 
-def _region_count(scn: Scenario, policy: RegionPolicy | ContinuousRegionPolicy) -> int:
+def _region_count(scn: Scenario,
+                  policy: RegionPolicy | ContinuousRegionPolicy | MemoryPolicy) -> int:
     return sensed_regions(scn, policy.sensors).n_regions
 
 
-def graph_entropy(policy: Policy, scn: Scenario, positions: np.ndarray) -> GraphEntropy:
+def graph_entropy(policy: Policy, scn: Scenario, positions: np.ndarray,
+                  memory: np.ndarray | None = None) -> GraphEntropy:
     """Graph entropy of ``policy`` along its own trajectories: ``positions`` (n, T, 2), or
-    states (n, T, d) for a cell whose readings depend on more than its position."""
-    labels, n_nodes = fsm_nodes(policy, scn, positions)
+    states (n, T, d) for a cell whose readings depend on more than its position; ``memory``
+    (n, T − 1) the states of a policy with memory."""
+    labels, n_nodes = fsm_nodes(policy, scn, positions, memory)
     return transition_entropy(labels, n_nodes)
 
 
@@ -270,7 +289,7 @@ def evaluate(scn: Scenario, policy: Policy, *, name: str = "design",
     starts = initial_conditions(scn, n, seed)
     res = rollout(scn, policy, starts, record=True, histogram=tuple(scn.montecarlo.kl_grid))
     try:
-        ent: GraphEntropy | None = graph_entropy(policy, scn, res.states)
+        ent: GraphEntropy | None = graph_entropy(policy, scn, res.states, res.memory)
     except TypeError:
         ent = None
     kl = None

@@ -41,6 +41,14 @@ paper's library has 10 distinct comparators)."""
 CONFLICT = -1
 """Mode reported by :func:`evaluate_logic` when more than one enable is on (a don't-care code)."""
 
+DESIGN_FORMAT = 2
+"""Version of the ``design.json`` layout (:meth:`LogicDesign.to_dict`): 2 adds
+``memory_bits`` and, with memory, ``memory_table``; a file without ``format`` is version 1
+(no memory)."""
+
+MAX_MEMORY_BITS = 2
+"""Most memory bits (state-register flip-flops) a design's logic is built for."""
+
 # Verilog-2005 / SystemVerilog keywords that a sanitised name could collide with.
 _VERILOG_KEYWORDS = frozenset(
     """always and assign automatic begin buf bufif0 bufif1 case casex casez cell cmos config
@@ -71,6 +79,12 @@ def variable_name(sensor: str) -> str:
     return name
 
 
+def memory_variable(bit: int) -> str:
+    """Identifier of memory bit ``bit`` (``m0``, ``m1``): a logic input fed by the state
+    register; sensor identifiers all start with ``s``, so the two never collide."""
+    return f"m{bit}"
+
+
 def _variable_names(sensors: Sequence[str]) -> tuple[str, ...]:
     """Sanitised, unique variable names for the sensors (suffixes resolve collisions)."""
     names: list[str] = []
@@ -88,12 +102,21 @@ def _variable_names(sensors: Sequence[str]) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class TruthTable:
-    """Sensor bits -> mode for the occurring region codes; the input of the hardware layer."""
+    """Input bits -> mode (and next memory state) for the occurring input codes; the input
+    of the hardware layer.
+
+    The inputs are the sensor bits (bit k = sensor k) and, with ``memory_bits`` b > 0, the
+    b memory bits above them (bit n + j = memory bit j): an input code is
+    ``region_code | memory_state << n_sensors``. ``next_state`` maps each occurring input
+    code to the memory state the register takes (empty when b = 0).
+    """
 
     sensors: tuple[str, ...]
     codes: tuple[int, ...]
     table: Mapping[int, int]
     modes: tuple[int, ...]
+    memory_bits: int
+    next_state: Mapping[int, int]
 
     def __init__(
         self,
@@ -101,6 +124,8 @@ class TruthTable:
         codes: Iterable[int],
         table: Mapping[int, int],
         modes: Iterable[int],
+        memory_bits: int = 0,
+        next_state: Mapping[int, int] | None = None,
     ) -> None:
         sensors_t = tuple(str(s) for s in sensors)
         codes_t = tuple(sorted({int(c) for c in codes}))
@@ -108,13 +133,26 @@ class TruthTable:
         n = len(sensors_t)
         if not 1 <= n <= MAX_LOGIC_SENSORS:
             raise ValueError(f"need 1..{MAX_LOGIC_SENSORS} sensors, got {n}")
+        if isinstance(memory_bits, bool) or not 0 <= int(memory_bits) <= MAX_MEMORY_BITS:
+            raise ValueError(f"memory_bits must be an integer in 0..{MAX_MEMORY_BITS}; "
+                             f"got {memory_bits!r}")
+        b = int(memory_bits)
         if len(set(sensors_t)) != n:
             raise ValueError(f"sensor names must be distinct: {sensors_t}")
         if not codes_t:
             raise ValueError("at least one occurring code is needed")
-        bad = [c for c in codes_t if not 0 <= c < (1 << n)]
+        bad = [c for c in codes_t if not 0 <= c < (1 << (n + b))]
         if bad:
-            raise ValueError(f"codes out of range for {n} sensors: {bad[:5]}")
+            raise ValueError(f"codes out of range for {n} sensors and {b} memory bits: "
+                             f"{bad[:5]}")
+        nxt = {int(c): int(v) for c, v in (next_state or {}).items()}
+        if b and sorted(nxt) != list(codes_t):
+            raise ValueError("next_state must give the next memory state of exactly the "
+                             "occurring codes")
+        if not b and nxt:
+            raise ValueError("next_state needs memory_bits > 0")
+        if any(not 0 <= v < (1 << b) for v in nxt.values()):
+            raise ValueError(f"next memory states must be in 0..{(1 << b) - 1}")
         tab = {int(c): int(m) for c, m in table.items()}
         missing = [c for c in codes_t if c not in tab]
         if missing:
@@ -129,13 +167,43 @@ class TruthTable:
         object.__setattr__(self, "codes", codes_t)
         object.__setattr__(self, "table", MappingProxyType({c: tab[c] for c in codes_t}))
         object.__setattr__(self, "modes", modes_t)
+        object.__setattr__(self, "memory_bits", b)
+        object.__setattr__(self, "next_state", MappingProxyType(
+            {c: nxt[c] for c in codes_t} if b else {}))
+
+    @classmethod
+    def mealy(
+        cls,
+        sensors: Sequence[str],
+        regions: Iterable[int],
+        table: Mapping[tuple[int, int], tuple[int, int]],
+        modes: Iterable[int],
+        memory_bits: int,
+    ) -> TruthTable:
+        """The truth table of a Mealy table {(region code, memory state): (mode, next
+        state)} over every occurring region × every one of the 2^``memory_bits`` states."""
+        n, b = len(tuple(sensors)), int(memory_bits)
+        regions_t = sorted({int(c) for c in regions})
+        pairs = [(c, m) for c in regions_t for m in range(1 << max(b, 0))]
+        tab = {(int(c), int(m)): (int(v[0]), int(v[1])) for (c, m), v in table.items()}
+        missing = [p for p in pairs if p not in tab]
+        if missing:
+            raise ValueError(f"memory table has no entry for (code, memory) {missing[:5]}")
+        extra = sorted(set(tab) - set(pairs))
+        if extra:
+            raise ValueError(f"memory table has pairs outside regions × states: {extra[:5]}")
+        codes = [c | m << n for c, m in pairs]
+        return cls(sensors, codes, {c | m << n: tab[(c, m)][0] for c, m in pairs}, modes, b,
+                   {c | m << n: tab[(c, m)][1] for c, m in pairs} if b else None)
 
     def __hash__(self) -> int:
-        return hash((self.sensors, self.codes, tuple(self.table.items()), self.modes))
+        return hash((self.sensors, self.codes, tuple(self.table.items()), self.modes,
+                     self.memory_bits, tuple(self.next_state.items())))
 
     def __reduce__(self) -> tuple[Any, ...]:
         # The read-only mapping proxy does not pickle; rebuild from plain data instead.
-        return (TruthTable, (self.sensors, self.codes, dict(self.table), self.modes))
+        return (TruthTable, (self.sensors, self.codes, dict(self.table), self.modes,
+                             self.memory_bits, dict(self.next_state) or None))
 
     @property
     def n_sensors(self) -> int:
@@ -143,9 +211,36 @@ class TruthTable:
         return len(self.sensors)
 
     @property
+    def n_inputs(self) -> int:
+        """Number of input bits of the logic: sensors, then memory bits."""
+        return len(self.sensors) + self.memory_bits
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """Label per input bit: the sensor names, then ``m0``, ``m1`` for the memory bits."""
+        return self.sensors + self.memory_variables
+
+    @property
+    def memory_variables(self) -> tuple[str, ...]:
+        """Identifier per memory bit (``m0``, ``m1``); empty without memory."""
+        return tuple(memory_variable(j) for j in range(self.memory_bits))
+
+    @property
     def variables(self) -> tuple[str, ...]:
-        """Identifier per sensor, safe in sympy and Verilog (e.g. "s1_2" for "1/2")."""
-        return _variable_names(self.sensors)
+        """Identifier per input bit, safe in sympy and Verilog (e.g. "s1_2" for "1/2"), the
+        memory bits' (``m0``, ``m1``) last."""
+        return _variable_names(self.sensors) + self.memory_variables
+
+    def split(self, code: int) -> tuple[int, int]:
+        """(region code, memory state) of an input code."""
+        return code & ((1 << self.n_sensors) - 1), code >> self.n_sensors
+
+    def state_bit(self, bit: int) -> TruthTable:
+        """Input code -> bit ``bit`` of the next memory state, as a one-actuator table (the
+        minimiser's input for that register bit)."""
+        return TruthTable(self.sensors, self.codes,
+                          {c: (v >> bit) & 1 for c, v in self.next_state.items()}, (1,),
+                          self.memory_bits, self.next_state)
 
     @property
     def used_modes(self) -> tuple[int, ...]:
@@ -156,11 +251,11 @@ class TruthTable:
     def dont_cares(self) -> tuple[int, ...]:
         """Codes that never occur (only listed for tests and small tables)."""
         occurring = set(self.codes)
-        return tuple(c for c in range(1 << self.n_sensors) if c not in occurring)
+        return tuple(c for c in range(1 << self.n_inputs) if c not in occurring)
 
     def bits(self, code: int) -> tuple[int, ...]:
-        """Sensor bits of a code, sensor 0 first."""
-        return tuple((code >> k) & 1 for k in range(self.n_sensors))
+        """Input bits of a code, sensor 0 first (memory bits last)."""
+        return tuple((code >> k) & 1 for k in range(self.n_inputs))
 
     @property
     def rows(self) -> tuple[tuple[int, tuple[int, ...], int], ...]:
@@ -169,7 +264,7 @@ class TruthTable:
 
     def modes_of(self, codes: np.ndarray) -> np.ndarray:
         """Table lookup for an array of codes; non-occurring codes give CONFLICT."""
-        lut = np.full(1 << self.n_sensors, CONFLICT, dtype=np.int64)
+        lut = np.full(1 << self.n_inputs, CONFLICT, dtype=np.int64)
         for c, m in self.table.items():
             lut[c] = m
         return lut[np.asarray(codes, dtype=np.int64)]
@@ -249,17 +344,35 @@ class ActuatorLogic:
 
 
 @dataclass(frozen=True)
+class NextStateLogic(ActuatorLogic):
+    """Minimised sum of products for bit ``mode`` of the next memory state (``m<j>_next``,
+    what the state register takes at the next clock edge)."""
+
+    @property
+    def output(self) -> str:
+        """Name of the next-state signal."""
+        return f"{memory_variable(self.mode)}_next"
+
+
+@dataclass(frozen=True)
 class LogicDesign:
-    """Minimised logic for a truth table: one SOP per used actuator, with costs."""
+    """Minimised logic for a truth table: one SOP per used actuator (and, with memory, one
+    per next-state bit), with costs."""
 
     truth: TruthTable
     actuators: tuple[ActuatorLogic, ...]
     method: str = field(default="sympy.SOPform over separating supports")
+    next_state: tuple[NextStateLogic, ...] = ()
 
     @property
     def variables(self) -> tuple[str, ...]:
-        """Identifier per sensor (inputs of the Verilog module)."""
+        """Identifier per input bit (sensors, then memory bits) of the logic."""
         return self.truth.variables
+
+    @property
+    def memory_bits(self) -> int:
+        """Bits of the state register (flip-flops); 0 for combinational logic."""
+        return self.truth.memory_bits
 
     @property
     def outputs(self) -> tuple[str, ...]:
@@ -267,14 +380,19 @@ class LogicDesign:
         return tuple(a.output for a in self.actuators)
 
     @property
+    def functions(self) -> tuple[ActuatorLogic, ...]:
+        """Every minimised output: the enables, then the next-state bits."""
+        return self.actuators + self.next_state
+
+    @property
     def n_literals(self) -> int:
-        """Total literal count over all actuators."""
-        return sum(a.n_literals for a in self.actuators)
+        """Total literal count over all outputs (enables and next-state bits)."""
+        return sum(a.n_literals for a in self.functions)
 
     @property
     def n_terms(self) -> int:
-        """Total product-term count over all actuators."""
-        return sum(a.n_terms for a in self.actuators)
+        """Total product-term count over all outputs (enables and next-state bits)."""
+        return sum(a.n_terms for a in self.functions)
 
     def actuator(self, mode: int) -> ActuatorLogic:
         """The logic of actuator ``mode``."""
@@ -288,9 +406,10 @@ class LogicDesign:
         return {a.mode: a.expression(self.variables) for a in self.actuators}
 
     def expression_strings(self, names: str = "variables") -> dict[str, str]:
-        """Output name -> SOP text, over ``variables`` (s1_2) or ``sensors`` (1/2)."""
-        labels = self.variables if names == "variables" else self.truth.sensors
-        return {a.output: _sop_text(a, labels) for a in self.actuators}
+        """Output name -> SOP text, over ``variables`` (s1_2) or ``sensors`` (1/2); memory
+        bits read ``m0``, ``m1`` either way."""
+        labels = self.variables if names == "variables" else self.truth.inputs
+        return {a.output: _sop_text(a, labels) for a in self.functions}
 
     def enables(self, codes: np.ndarray) -> np.ndarray:
         """Enable bits, shape (len(codes), n_actuators), columns in ``outputs`` order."""
@@ -299,21 +418,43 @@ class LogicDesign:
             return np.zeros((codes.size, 0), dtype=bool)
         return np.stack([a.evaluate(codes) for a in self.actuators], axis=1)
 
+    def memory_table(self) -> dict[int, list[tuple[int, int]]]:
+        """Region code -> [(mode, next state) for memory states 0..2^b-1] (the truth table)."""
+        t, out = self.truth, {}
+        for code in t.codes:
+            out.setdefault(t.split(code)[0], []).append(
+                (t.table[code], t.next_state[code]))
+        return out
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready description: sensors, regions, table, expressions, literal counts."""
+        """JSON-ready description: sensors, regions, table (``memory_table`` with memory),
+        expressions, literal counts (docs/method.md §9.6 for the memory keys)."""
         t = self.truth
-        return {
+        head: dict[str, Any] = {
+            "format": DESIGN_FORMAT,
             "sensors": list(t.sensors),
             "variables": list(self.variables),
             "bit_order": "sensor k is bit k of a region code (LSB first)",
             "modes": list(t.modes),
             "used_modes": [a.mode for a in self.actuators],
-            "regions": list(t.codes),
-            "table": {str(c): m for c, m in t.table.items()},
+        }
+        if t.memory_bits:
+            mt = self.memory_table()
+            head |= {
+                "memory_bits": t.memory_bits,
+                "memory_order": "memory bit j is bit j of a memory state; the state is 0 at "
+                                "the start (reset)",
+                "regions": sorted(mt),
+                "memory_table": {str(c): [list(p) for p in mt[c]] for c in sorted(mt)},
+            }
+        else:
+            head |= {"regions": list(t.codes),
+                     "table": {str(c): m for c, m in t.table.items()}}
+        return head | {
             "expressions": self.expression_strings("variables"),
             "expressions_by_sensor": self.expression_strings("sensors"),
-            "literals": {a.output: a.n_literals for a in self.actuators},
-            "terms": {a.output: a.n_terms for a in self.actuators},
+            "literals": {a.output: a.n_literals for a in self.functions},
+            "terms": {a.output: a.n_terms for a in self.functions},
             "total_literals": self.n_literals,
             "total_terms": self.n_terms,
             "method": self.method,
@@ -540,7 +681,7 @@ def minimise_actuator(
     products = _minimised_products(
         codes[modes == mode],
         codes[modes != mode],
-        truth.n_sensors,
+        truth.n_inputs,
         symbols,
         full_limit=full_limit,
         slack=slack,
@@ -559,6 +700,9 @@ def minimise(
 ) -> LogicDesign:
     """Minimised SOP per used actuator (docs/method.md §9.1), verified on every occurring code.
 
+    With memory (``truth.memory_bits`` > 0) the memory bits are inputs like the sensors,
+    and each next-state bit is one more output, minimised the same way (§9.6).
+
     For each actuator, sympy ``SOPform`` (all unseen codes don't-cares) runs over the
     candidate supports: every smallest set of sensors that separates the actuator's codes
     from the other occurring codes, and sets up to ``slack`` sensors larger, within a work
@@ -569,11 +713,13 @@ def minimise(
     on one sensor first (Shannon cofactors). Raises LogicVerificationError if the result
     disagrees with the table on an occurring code.
     """
-    actuators = tuple(
-        minimise_actuator(truth, m, full_limit=full_limit, slack=slack, budget=budget)
-        for m in truth.used_modes
-    )
-    design = LogicDesign(truth, actuators)
+    opts = {"full_limit": full_limit, "slack": slack, "budget": budget}
+    actuators = tuple(minimise_actuator(truth, m, **opts) for m in truth.used_modes)
+    state = []
+    for j in range(truth.memory_bits):
+        bit = minimise_actuator(truth.state_bit(j), 1, **opts)
+        state.append(NextStateLogic(j, bit.terms, bit.support))
+    design = LogicDesign(truth, actuators, next_state=tuple(state))
     check(design)
     return design
 
@@ -594,6 +740,27 @@ def evaluate_logic(design: LogicDesign, codes: np.ndarray) -> np.ndarray:
     return out.astype(np.int64).reshape(codes.shape)
 
 
+def next_states(design: LogicDesign, codes: np.ndarray) -> np.ndarray:
+    """Next memory state computed by the minimised next-state logic for each input code
+    (0 for every code without memory). Same shape as ``codes``."""
+    codes = np.asarray(codes, dtype=np.int64)
+    out = np.zeros(codes.shape, dtype=np.int64)
+    for f in design.next_state:
+        out |= f.evaluate(codes).astype(np.int64) << f.mode
+    return out
+
+
+def state_mismatches(design: LogicDesign) -> list[tuple[int, int, int]]:
+    """(input code, table next state, logic next state) wherever they differ on occurring codes."""
+    t = design.truth
+    if not t.memory_bits:
+        return []
+    codes = np.asarray(t.codes, dtype=np.int64)
+    got = next_states(design, codes)
+    want = np.asarray([t.next_state[int(c)] for c in codes], dtype=np.int64)
+    return [(int(codes[i]), int(want[i]), int(got[i])) for i in np.nonzero(got != want)[0]]
+
+
 def mismatches(design: LogicDesign) -> list[tuple[int, int, int]]:
     """(code, table mode, logic mode) for every occurring code where they differ."""
     codes = np.asarray(design.truth.codes, dtype=np.int64)
@@ -604,13 +771,15 @@ def mismatches(design: LogicDesign) -> list[tuple[int, int, int]]:
 
 
 def verify(design: LogicDesign) -> bool:
-    """True iff the minimised logic gives the table's mode (one-hot) on every occurring code."""
-    return not mismatches(design)
+    """True iff the minimised logic gives the table's mode (one-hot), and next memory state,
+    on every occurring code."""
+    return not mismatches(design) and not state_mismatches(design)
 
 
 def check(design: LogicDesign) -> None:
     """Raise LogicVerificationError if the logic disagrees with the table anywhere it matters."""
-    bad = mismatches(design)
-    if bad:
-        shown = ", ".join(f"code {c}: table {w}, logic {g}" for c, w, g in bad[:5])
-        raise LogicVerificationError(f"{len(bad)} occurring codes disagree: {shown}")
+    for bad, what in ((mismatches(design), ""),
+                      (state_mismatches(design), " on the next memory state")):
+        if bad:
+            shown = ", ".join(f"code {c}: table {w}, logic {g}" for c, w, g in bad[:5])
+            raise LogicVerificationError(f"{len(bad)} occurring codes disagree{what}: {shown}")

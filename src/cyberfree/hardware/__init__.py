@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,19 +31,25 @@ from .diagrams import (
 from .fabrication import GENETIC_LIBRARY, GeneticLibrary, fabrication_record
 from .logic import (
     CONFLICT,
+    DESIGN_FORMAT,
     MAX_LOGIC_SENSORS,
+    MAX_MEMORY_BITS,
     ActuatorLogic,
     Literal,
     LogicDesign,
     LogicVerificationError,
+    NextStateLogic,
     Product,
     TruthTable,
     check,
     evaluate_logic,
+    memory_variable,
     minimise,
     minimise_actuator,
     mismatches,
+    next_states,
     separating_supports,
+    state_mismatches,
     variable_name,
     verify,
 )
@@ -58,10 +64,12 @@ from .synthesis import (
 )
 from .verilog import (
     BenchResult,
+    Step,
     ToolFailedError,
     ToolNotFoundError,
     run_testbench,
     simulate_testbench,
+    table_walks,
     testbench,
     to_verilog,
     to_verilog_case,
@@ -71,6 +79,15 @@ __all__ = [
     "HardwareCheck",
     "check_hardware",
     "CONFLICT",
+    "DESIGN_FORMAT",
+    "MAX_MEMORY_BITS",
+    "NextStateLogic",
+    "Step",
+    "mealy_design",
+    "memory_variable",
+    "next_states",
+    "state_mismatches",
+    "table_walks",
     "DEFAULT_GATES",
     "DEFAULT_NAMESPACE",
     "EXPORT_FILES",
@@ -143,6 +160,20 @@ def design_from_policy(
     return minimise(TruthTable(sensor_names, codes, table, modes), **minimise_options)
 
 
+def mealy_design(
+    sensor_names: list[str] | tuple[str, ...],
+    codes: Any,
+    table: Mapping[tuple[int, int], tuple[int, int]],
+    modes: Any,
+    memory_bits: int,
+    **minimise_options: Any,
+) -> LogicDesign:
+    """:func:`design_from_policy` for a Mealy table {(region code, memory state): (mode,
+    next state)} over every occurring code × every memory state (docs/method.md §9.6)."""
+    truth = TruthTable.mealy(sensor_names, codes, table, modes, memory_bits)
+    return minimise(truth, **minimise_options)
+
+
 def _finite(obj: Any) -> Any:
     """Replace NaN/inf by None (strict JSON has no such numbers), recursively."""
     if isinstance(obj, float | np.floating) and not math.isfinite(float(obj)):
@@ -193,20 +224,29 @@ class HardwareCheck:
         """NOR/NOT gates on the longest input → output path."""
         return self._stat("logic_depth")
 
+    @property
+    def flip_flops(self) -> int | None:
+        """Flip-flops of the state register (0 without memory)."""
+        return self._stat("flip_flops")
+
     def record(self) -> dict[str, int | None]:
-        """``gates``, ``nor_gates`` and ``logic_depth``, as stored and reported."""
+        """``gates``, ``nor_gates``, ``logic_depth`` and ``flip_flops``, as stored and
+        reported."""
         return {"gates": self.gates, "nor_gates": self.nor_gates,
-                "logic_depth": self.logic_depth}
+                "logic_depth": self.logic_depth, "flip_flops": self.flip_flops}
 
 
-def check_hardware(design: LogicDesign, *, bench: bool = True) -> HardwareCheck:
+def check_hardware(design: LogicDesign, *, bench: bool = True,
+                   replay: Sequence[Sequence[Step]] | None = None) -> HardwareCheck:
     """Count gates with the pinned yosys and run the generated bench under iverilog against
-    both Verilog forms (sum of products and truth table): passed only if both pass."""
+    both Verilog forms (sum of products and truth table): passed only if both pass. With
+    memory the bench also replays ``replay`` (recorded runs, :func:`testbench`)."""
     passed = None
     if bench:
+        tb = testbench(design, replay=replay)
         try:
-            passed = bool(run_testbench(design)) and bool(
-                run_testbench(design, source=to_verilog_case(design)))
+            passed = bool(run_testbench(design, bench=tb)) and bool(
+                run_testbench(design, bench=tb, source=to_verilog_case(design)))
         except ToolNotFoundError:  # no iverilog here: the verdict is unknown, not a failure
             passed = None
     return HardwareCheck(stats=synthesis_stats(design), bench_passed=passed)
@@ -220,12 +260,14 @@ def export_design(
     colors: Mapping[int, str] | None = None,
     check: HardwareCheck | None = None,
     namespace: str = DEFAULT_NAMESPACE,
+    replay: Sequence[Sequence[Step]] | None = None,
 ) -> dict[str, Path]:
     """Write every file of ``EXPORT_FILES`` into ``outdir`` (created if missing), atomically.
 
     design.json holds the design's ``to_dict()``, the pinned yosys's counts (null without
-    it) and the given ``metrics``; fabrication.json the genetic-flow record
-    (:func:`fabrication_record`); design.nt the SBOL3 document (:func:`sbol_document`).
+    it; with memory also ``flip_flops``) and the given ``metrics``; fabrication.json the
+    genetic-flow record (:func:`fabrication_record`); design.nt the SBOL3 document
+    (:func:`sbol_document`); the bench of a design with memory replays ``replay``.
     Returns key -> path, keys as in ``EXPORT_FILES``.
     """
     out = Path(outdir)
@@ -240,13 +282,15 @@ def export_design(
     doc["logic_depth"] = None if stats is None else stats["logic_depth"]
     doc["yosys"] = None if stats is None else stats["yosys"]
     doc["yosys_package"] = None if stats is None else stats["yosys_package"]
+    if design.memory_bits:
+        doc["flip_flops"] = None if stats is None else stats["flip_flops"]
     doc["metrics"] = dict(metrics or {})
     paths = {key: out / name for key, name in EXPORT_FILES.items()}
     text = json.dumps(_finite(doc), indent=2, default=_json_default, allow_nan=False) + "\n"
     fab = json.dumps(fabrication_record(design, stats), indent=2) + "\n"
     write_text_atomic(paths["verilog"], to_verilog(design))
     write_text_atomic(paths["verilog_case"], to_verilog_case(design))
-    write_text_atomic(paths["testbench"], testbench(design))
+    write_text_atomic(paths["testbench"], testbench(design, replay=replay))
     write_text_atomic(paths["fabrication"], fab)
     write_sbol(design, paths["sbol"], namespace)
     decision_diagram_svg(design, paths["decision_diagram"], colors=colors)

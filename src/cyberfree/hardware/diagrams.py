@@ -21,7 +21,7 @@ from matplotlib.patches import Ellipse, FancyBboxPatch
 from schemdraw import logic
 
 from ._files import write_bytes_atomic
-from .logic import LogicDesign, Product, TruthTable
+from .logic import ActuatorLogic, LogicDesign, NextStateLogic, Product, TruthTable
 
 # --------------------------------------------------------------------------- decision diagram
 
@@ -34,6 +34,7 @@ class DDNode:
     low: int = -1
     high: int = -1
     mode: int | None = None
+    next_state: int | None = None  # a leaf's next memory state (designs with memory)
 
     @property
     def is_leaf(self) -> bool:
@@ -43,7 +44,8 @@ class DDNode:
 
 @dataclass(frozen=True)
 class DecisionDiagram:
-    """Reduced ordered decision diagram over the sensor bits; leaves carry modes."""
+    """Reduced ordered decision diagram over the input bits (sensors, then memory bits);
+    leaves carry modes (and, with memory, the next memory state)."""
 
     nodes: tuple[DDNode, ...]
     root: int
@@ -76,19 +78,21 @@ class _Builder:
         self.truth = truth
         self.order = tuple(order)
         self.nodes: list[DDNode] = []
-        self.unique: dict[tuple[int | None, int, int, int | None], int] = {}
+        self.unique: dict[tuple[int | None, int, int, int | None, int | None], int] = {}
 
     def node(self, n: DDNode) -> int:
-        key = (n.sensor, n.low, n.high, n.mode)
+        key = (n.sensor, n.low, n.high, n.mode, n.next_state)
         if key not in self.unique:
             self.unique[key] = len(self.nodes)
             self.nodes.append(n)
         return self.unique[key]
 
     def build(self, codes: tuple[int, ...], pos: int) -> int:
-        modes = {self.truth.table[c] for c in codes}
-        if len(modes) == 1:
-            return self.node(DDNode(None, mode=modes.pop()))
+        nxt = self.truth.next_state
+        leaves = {(self.truth.table[c], nxt.get(c)) for c in codes}
+        if len(leaves) == 1:
+            mode, state = leaves.pop()
+            return self.node(DDNode(None, mode=mode, next_state=state))
         s = self.order[pos]
         low = tuple(c for c in codes if not (c >> s) & 1)
         high = tuple(c for c in codes if (c >> s) & 1)
@@ -119,10 +123,10 @@ def decision_diagram(
 
     ``order`` is the sensor test order (root first). By default it is chosen greedily:
     position by position, the sensor that gives the fewest decision nodes (ties keep
-    the given sensor order).
+    the given sensor order). Memory bits are inputs like the sensors (§9.6).
     """
     truth = design.truth if isinstance(design, LogicDesign) else design
-    n = truth.n_sensors
+    n = truth.n_inputs
     if order is None:
         chosen: list[int] = []
         rest = list(range(n))
@@ -264,7 +268,9 @@ def decision_diagram_figure(
     title: str | None = None,
     shared_leaves: bool | None = None,
 ) -> Figure:
-    """Matplotlib figure of the decision diagram (solid edge = sensor reads 1, dashed = 0).
+    """Matplotlib figure of the decision diagram (solid edge = sensor reads 1, dashed = 0);
+    with memory, memory bits ``m0``, ``m1`` are tested like sensors and each leaf also
+    shows the next memory state (``m→1``).
 
     ``shared_leaves``: draw one box per mode (the BDD's terminals) instead of a copy
     below each parent; by default copies, unless that would exceed 60 boxes.
@@ -273,7 +279,7 @@ def decision_diagram_figure(
     if shared_leaves is None:
         shared_leaves = 2 * dd.n_decisions > 60
     lay = _layered(dd, shared_leaves)
-    sensors = design.truth.sensors
+    sensors = design.truth.inputs
     n_rows = max(lay.row.values()) + 1
     xs = list(lay.x.values())
     span = max(xs) - min(xs) + 1
@@ -330,7 +336,7 @@ def decision_diagram_figure(
             ax.text(
                 x0,
                 y0,
-                f"σ{nd.mode}",
+                f"σ{nd.mode}" if nd.next_state is None else f"σ{nd.mode}\nm→{nd.next_state}",
                 ha="center",
                 va="center",
                 fontsize=fs,
@@ -395,7 +401,7 @@ def circuit_drawing(
     # Opening our drawing puts it on top of schemdraw's drawing stack, so a caller's own
     # open ``with Drawing()`` block does not collect our elements; every add is explicit.
     with d:
-        if design.actuators:
+        if design.functions:
             _draw_circuit(d, design, colors or {})
         else:
             d.add(elm.Label().at((0, 0)).label("no actuator is ever enabled (every region: σ0)"))
@@ -403,18 +409,21 @@ def circuit_drawing(
 
 
 def _draw_circuit(d: schemdraw.Drawing, design: LogicDesign, colors: Mapping[int, str]) -> None:
-    """Add rails, NOT, AND and OR gates and the labelled enables of ``design`` to ``d``."""
+    """Add rails, NOT, AND and OR gates and the labelled enables of ``design`` to ``d``;
+    with memory also the next-state outputs, each into the register bit whose output is
+    the memory rail of the same name (``m0_next`` → register → ``m0``)."""
     truth = design.truth
-    used = sorted({lit.sensor for a in design.actuators for t in a.terms for lit in t.literals})
+    outputs = design.functions
+    used = sorted({lit.sensor for a in outputs for t in a.terms for lit in t.literals})
     negated = {
         lit.sensor
-        for a in design.actuators
+        for a in outputs
         for t in a.terms
         for lit in t.literals
         if not lit.positive
     }
     positive = {
-        lit.sensor for a in design.actuators for t in a.terms for lit in t.literals if lit.positive
+        lit.sensor for a in outputs for t in a.terms for lit in t.literals if lit.positive
     }
 
     # Rail x positions: true rail, then (if needed) its complement.
@@ -432,21 +441,23 @@ def _draw_circuit(d: schemdraw.Drawing, design: LogicDesign, colors: Mapping[int
     # Vertical plan: groups of terms per actuator, top to bottom.
     y_top = 0.0
     y = y_top - 2.6  # below the input labels and NOT gates
-    plan: list[tuple[int, list[tuple[Product, float]]]] = []
-    for a in design.actuators:
+    plan: list[tuple[ActuatorLogic, list[tuple[Product, float]]]] = []
+    for a in outputs:
         rows = []
         for t in a.terms:
             h = _gate_height(len(t.literals))
             rows.append((t, y - h / 2))
             y -= h
-        plan.append((a.mode, rows))
+        plan.append((a, rows))
         y -= 0.6
     y_bottom = y + 0.6
 
     # Inputs, NOT gates and rails.
     for s in used:
         xt = rail_x[(s, True)]
-        d.add(elm.Dot(open=True).at((xt, y_top)).label(truth.sensors[s], loc="top"))
+        name = truth.inputs[s]
+        label = name if s < truth.n_sensors else f"{name} (register)"
+        d.add(elm.Dot(open=True).at((xt, y_top)).label(label, loc="top"))
         d.add(elm.Line().at((xt, y_top)).to((xt, y_bottom if s in positive else y_top - 0.5)))
         if s in negated:
             xc = rail_x[(s, False)]
@@ -459,7 +470,7 @@ def _draw_circuit(d: schemdraw.Drawing, design: LogicDesign, colors: Mapping[int
     x_term_out = x_and + 2.0  # where every term's signal is available
     or_in_x = x_term_out + 0.5
     x_out = or_in_x + 3.6
-    for mode, rows in plan:
+    for func, rows in plan:
         outs: list[float] = []
         for t, yc in rows:
             k = len(t.literals)
@@ -480,8 +491,8 @@ def _draw_circuit(d: schemdraw.Drawing, design: LogicDesign, colors: Mapping[int
                     d.add(elm.Dot().at((xr, pin[1])))
                     d.add(elm.Line().at((xr, pin[1])).to(pin))
             outs.append(yc)
-        label = f"a{mode}"
-        color = colors.get(mode)
+        label = func.output
+        color = None if isinstance(func, NextStateLogic) else colors.get(func.mode)
         if len(outs) == 1:
             end = d.add(elm.Line().at((x_term_out, outs[0])).to((x_out, outs[0])))
         else:
@@ -498,10 +509,38 @@ def _draw_circuit(d: schemdraw.Drawing, design: LogicDesign, colors: Mapping[int
                 d.add(elm.Line().at((jog, pin[1])).to(pin))
             end = d.add(elm.Line().at(orgate.absanchors["out"]).to((x_out, yc)))
         tail = end.absanchors["end"]
+        if isinstance(func, NextStateLogic):
+            _draw_register(d, tail, func, rail_x.get((truth.n_sensors + func.mode, True)),
+                           y_top)
+            continue
         dot = elm.Dot(open=True).at(tail).label(label, loc="right")
         if color:
             dot = dot.color(color)
         d.add(dot)
+
+
+def _draw_register(d: schemdraw.Drawing, tail: tuple[float, float], func: NextStateLogic,
+                   rail: float | None, y_top: float) -> None:
+    """A D flip-flop (clocked at the sampling period, reset to 0) taking ``func``'s output;
+    its Q output runs back over the top to the memory rail it feeds (if the logic reads it)."""
+    name = func.output.removesuffix("_next")
+    ff = d.add(elm.Ic(pins=[elm.IcPin(name="D", side="left"),
+                            elm.IcPin(name=">", side="left"),
+                            elm.IcPin(name="Q", side="right"),
+                            elm.IcPin(name="R", side="bot")],
+                      size=(1.8, 1.6)).label(f"{name} register", loc="top").anchor("D")
+               .at(tail))
+    d.add(elm.Line().at(ff.absanchors[">"]).left().length(0.5).label("clk", loc="left"))
+    d.add(elm.Line().at(ff.absanchors["R"]).down().length(0.5).label("rst", loc="bottom"))
+    q = ff.absanchors["Q"]
+    if rail is None:  # the logic never reads this bit: the register output just ends
+        d.add(elm.Dot(open=True).at(q).label(name, loc="right"))
+        return
+    top = y_top + 0.9
+    d.add(elm.Line().at(q).to((q[0] + 0.5, q[1])))
+    d.add(elm.Line().at((q[0] + 0.5, q[1])).to((q[0] + 0.5, top)))
+    d.add(elm.Line().at((q[0] + 0.5, top)).to((rail, top)))
+    d.add(elm.Line().at((rail, top)).to((rail, y_top)))
 
 
 def circuit_svg(

@@ -26,6 +26,7 @@ class GeneticLibrary:
     nor_gates: int
     logic_depth: int
     source: str
+    flip_flops: int = 0
 
 
 GENETIC_LIBRARY = GeneticLibrary(
@@ -39,11 +40,12 @@ GENETIC_LIBRARY = GeneticLibrary(
             "al., Nat. Protoc. 17:1097-1113, 2022): 20 NOT/NOR gates built from 12 orthogonal "
             "TetR-family repressors, at most 12 NOR/NOT gates per circuit (one per repressor), "
             "3 input sensors and 1 output; the deepest circuit of the file's 255-circuit motif "
-            "library (every 3-input, 1-output function) has 5 gate layers"),
+            "library (every 3-input, 1-output function) has 5 gate layers; its gates are "
+            "combinational, so it holds no flip-flop"),
 )
 """The library ``genetic_fit`` measures against (docs/method.md §9.4)."""
 
-_CHECKED = ("inputs", "outputs", "nor_gates", "logic_depth")
+_CHECKED = ("inputs", "outputs", "nor_gates", "logic_depth", "flip_flops")
 
 
 def fabrication_record(design: LogicDesign, stats: Mapping[str, Any] | None,
@@ -52,12 +54,17 @@ def fabrication_record(design: LogicDesign, stats: Mapping[str, Any] | None,
 
     ``genetic_fit.exceeds`` names every measured quantity above the library's limit;
     ``genetic_fit.fits`` is true when none does, false when one does, and null when a
-    count is missing and nothing measured exceeds.
+    count is missing and nothing measured exceeds. ``flip_flops`` is the state register
+    (the design's memory bits, docs/method.md §9.6) and ``parts`` = sensors + actuators +
+    flip-flops.
     """
+    b = design.memory_bits
     have = {"inputs": design.truth.n_sensors, "outputs": len(design.actuators),
             "gates": None if stats is None else int(stats["num_cells"]),
             "nor_gates": None if stats is None else int(stats["nor_gates"]),
-            "logic_depth": None if stats is None else int(stats["logic_depth"])}
+            "logic_depth": None if stats is None else int(stats["logic_depth"]),
+            "flip_flops": b,
+            "parts": design.truth.n_sensors + len(design.actuators) + b}
     limits = {k: getattr(library, k) for k in _CHECKED}
     exceeds = [k for k in _CHECKED if have[k] is not None and have[k] > limits[k]]
     unknown = any(have[k] is None for k in _CHECKED)
@@ -66,9 +73,12 @@ def fabrication_record(design: LogicDesign, stats: Mapping[str, Any] | None,
         "gate_library": None if stats is None else stats["gates"],
         "yosys": None if stats is None else stats.get("yosys"),
         "yosys_package": None if stats is None else stats.get("yosys_package"),
-        "combinational": True,
+        "combinational": not b,
         "note": ("combinational logic: every enable is a function of the present comparator "
-                 "bits only, the class of circuit genetic NOT/NOR design flows build"),
+                 "bits only, the class of circuit genetic NOT/NOR design flows build") if not b
+        else (f"sequential logic: {b} flip-flop(s) of state, loaded once per sampling period; "
+              "genetic NOT/NOR flows build the combinational part, the register needs a "
+              "genetic memory element (docs/method.md §9.6)"),
         "genetic_fit": {"fits": False if exceeds else (None if unknown else True),
                         "exceeds": exceeds, "limits": limits,
                         "library": {"name": library.name, "source": library.source}},

@@ -28,15 +28,21 @@ DEFAULT_NAMESPACE = "https://cyberfree.invalid/design"
 
 
 def truth_table_csv(design: LogicDesign) -> str:
-    """The truth table over the occurring codes: code, one column per sensor, mode, enables."""
+    """The truth table over the occurring codes: code, one column per sensor, mode, enables
+    (with memory also the memory state read and the next state, after the sensor bits and
+    after the enables)."""
     t = design.truth
-    head = ["code", *t.sensors, "mode", *design.outputs]
+    mem = ["memory"] if t.memory_bits else []
+    head = ["code", *t.sensors, *mem, "mode", *design.outputs,
+            *(["next_memory"] if mem else [])]
     lines = [",".join(head)]
     for code in t.codes:
         mode = t.table[code]
+        region, state = t.split(code)
         bits = [str((code >> k) & 1) for k in range(t.n_sensors)]
         enables = [str(int(a.mode == mode)) for a in design.actuators]
-        lines.append(",".join([str(code), *bits, str(mode), *enables]))
+        row = [str(region), *bits, *([str(state)] if mem else []), str(mode), *enables]
+        lines.append(",".join(row + ([str(t.next_state[code])] if mem else [])))
     return "\n".join(lines) + "\n"
 
 
@@ -94,15 +100,18 @@ def sbol_document(design: LogicDesign, namespace: str = DEFAULT_NAMESPACE) -> sb
     logic_comp = sbol3.Component(
         f"{ns}/logic", sbol3.SBO_DNA, roles=[sbol3.SO_ENGINEERED_REGION], namespace=ns,
         name="logic", attachments=attachments,
-        description=f"Combinational logic from {t.n_sensors} comparator bits to "
-                    f"{len(design.actuators)} one-hot enables, to be built from genetic "
+        description=(f"Combinational logic from {t.n_sensors} comparator bits to "
+                     f"{len(design.actuators)} one-hot enables" if not t.memory_bits else
+                     f"Logic from {t.n_sensors} comparator bits and {t.memory_bits} memory "
+                     f"bit(s) to {len(design.actuators)} one-hot enables and the next state")
+                    + ", to be built from genetic "
                     "NOT/NOR gates: " + "; ".join(
                         f"{o} = {e}" for o, e in design.expression_strings("sensors").items()))
     doc.add(logic_comp)
     logic = sbol3.SubComponent(logic_comp, name="logic")
     sources: dict[str, sbol3.SubComponent] = {}
     sensors: list[sbol3.SubComponent] = []
-    for sensor, var in zip(t.sensors, design.variables, strict=True):
+    for sensor, var in zip(t.sensors, design.variables[:t.n_sensors], strict=True):
         pair = _sources(sensor)
         what = f"1 when c_{pair[0]} > c_{pair[1]}" if pair else "its sensed bit"
         sub = part(f"sensor_{var}", sbol3.SBO_DNA, [sbol3.SO_PROMOTER],
@@ -121,9 +130,18 @@ def sbol_document(design: LogicDesign, namespace: str = DEFAULT_NAMESPACE) -> sb
                         [(sbol3.SBO_INHIBITOR, sources[pair[1]]), (sbol3.SBO_INHIBITED, sub)],
                         f"{var}_reads_{pair[1]}", f"c_{pair[1]} lowers comparator {sensor}")
     cell.features.append(logic)
-    for var, sub in zip(design.variables, sensors, strict=True):
+    for var, sub in zip(design.variables[:t.n_sensors], sensors, strict=True):
         interaction(sbol3.SBO_CONTROL, [(sbol3.SBO_MODIFIER, sub), (sbol3.SBO_MODIFIED, logic)],
                     f"{var}_to_logic", f"comparator bit {var} is an input of the logic")
+    if design.memory_bits:
+        b = design.memory_bits
+        reg = part("state_register", sbol3.SBO_DNA, [sbol3.SO_ENGINEERED_REGION],
+                   f"State register: {b} memory bit(s), loaded with the logic's next state "
+                   "once per sampling period and 0 at the start (docs/method.md §9.6)")
+        interaction(sbol3.SBO_CONTROL, [(sbol3.SBO_MODIFIER, logic), (sbol3.SBO_MODIFIED, reg)],
+                    "logic_to_state", "the logic's next-state outputs load the register")
+        interaction(sbol3.SBO_CONTROL, [(sbol3.SBO_MODIFIER, reg), (sbol3.SBO_MODIFIED, logic)],
+                    "state_to_logic", "the memory bits are inputs of the logic")
     for a in design.actuators:
         sub = part(f"actuator_{a.output}", sbol3.SBO_DNA, [sbol3.SO_CDS],
                    f"Actuator {a.mode}: attraction to source {a.mode}, expressed while "

@@ -51,19 +51,40 @@ def yosys_package_version() -> str | None:
 
 
 def _anonymous_verilog(design: LogicDesign) -> str:
-    """The design's enables as a module over ``x<k>`` inputs and ``y<i>`` outputs."""
+    """The design's enables as a module over ``x<k>`` inputs and ``y<i>`` outputs; with
+    memory also the state register ``q<j>`` (clock ``clk``, synchronous reset ``rst``)."""
     xs = tuple(f"x{k}" for k in range(design.truth.n_sensors))
-    ports = [f"input wire {x}" for x in xs]
+    qs = tuple(f"q{j}" for j in range(design.memory_bits))
+    ports = ["input wire clk", "input wire rst"] if qs else []
+    ports += [f"input wire {x}" for x in xs]
     ports += [f"output wire y{i}" for i in range(len(design.actuators))]
-    assigns = [f"assign y{i} = {_sop_verilog(a, xs)};" for i, a in enumerate(design.actuators)]
-    return "module logic (" + ", ".join(ports) + ");\n" + "\n".join(assigns) + "\nendmodule\n"
+    ports += [f"output reg {q}" for q in qs]
+    body = [f"assign y{i} = {_sop_verilog(a, xs + qs)};" for i, a in enumerate(design.actuators)]
+    for j, f in enumerate(design.next_state):
+        body.append(f"always @(posedge clk) {qs[j]} <= rst ? 1'b0 : "
+                    f"({_sop_verilog(f, xs + qs)});")
+    return "module logic (" + ", ".join(ports) + ");\n" + "\n".join(body) + "\nendmodule\n"
+
+
+def _is_flip_flop(cell_type: str) -> bool:
+    """Whether a yosys cell type is a flip-flop (``$_DFF_P_``, ``$_SDFF_PP0_``, ...)."""
+    return "DFF" in cell_type
+
+
+def _split_flip_flops(cells: dict[str, int]) -> tuple[dict[str, int], dict[str, int]]:
+    """(gate cells, flip-flop cells) of a yosys ``num_cells_by_type``."""
+    return ({k: int(v) for k, v in cells.items() if not _is_flip_flop(k)},
+            {k: int(v) for k, v in cells.items() if _is_flip_flop(k)})
 
 
 def logic_depth(netlist: dict[str, Any], module: str = "logic") -> int:
     """Longest path, in gates, from an input (or constant) to an output of a yosys JSON
-    netlist (``write_json``): every cell is one gate, every wire free."""
+    netlist (``write_json``): every cell is one gate, every wire free. Flip-flops cut the
+    paths: a register's output is an input of the logic, its data pin an output."""
     graph = nx.DiGraph()
     for cell in netlist["modules"][module]["cells"].values():
+        if _is_flip_flop(cell["type"]):
+            continue
         dirs = cell["port_directions"]
         outs = [b for p, bits in cell["connections"].items() if dirs[p] == "output"
                 for b in bits]
@@ -94,12 +115,14 @@ def _yosys(design: LogicDesign, gates: str, workdir: str | os.PathLike[str] | No
             depth = logic_depth(netlist)
         except (OSError, ValueError, KeyError) as exc:
             raise ToolFailedError(f"cannot read yosys statistics: {exc}") from exc
-    nor_cells = dict(nor_top.get("num_cells_by_type", {}))
+    nor_cells, _ = _split_flip_flops(dict(nor_top.get("num_cells_by_type", {})))
     if set(nor_cells) - {"$_NOR_", "$_NOT_"}:
         raise ToolFailedError(f"abc -g {NOR_GATES} left other cells: {sorted(nor_cells)}")
-    return {"num_cells": int(top["num_cells"]), "cells": dict(top.get("num_cells_by_type", {})),
-            "gates": gates, "nor_gates": int(nor_top["num_cells"]), "nor_cells": nor_cells,
-            "logic_depth": depth, "yosys": generic.get("creator")}
+    cells, flops = _split_flip_flops(dict(top.get("num_cells_by_type", {})))
+    return {"num_cells": int(top["num_cells"]) - sum(flops.values()), "cells": cells,
+            "gates": gates, "nor_gates": sum(nor_cells.values()), "nor_cells": nor_cells,
+            "logic_depth": depth, "yosys": generic.get("creator"),
+            "flip_flops": sum(flops.values()), "flip_flop_cells": flops}
 
 
 def synthesis_stats(
@@ -113,8 +136,9 @@ def synthesis_stats(
 
     Keys: ``num_cells`` and ``cells`` (the ``gates`` library), ``nor_gates`` and
     ``nor_cells`` (NOR + NOT only), ``logic_depth`` (gates on the longest input → output
-    path of the NOR/NOT netlist), ``gates``, ``yosys`` (the version line) and
-    ``yosys_package`` (the pinned package and its version).
+    path of the NOR/NOT netlist), ``flip_flops`` and ``flip_flop_cells`` (the state
+    register; 0 and {} without memory, and never among the gates), ``gates``, ``yosys``
+    (the version line) and ``yosys_package`` (the pinned package and its version).
     """
     version = yosys_package_version()
     if version is None:
@@ -122,9 +146,10 @@ def synthesis_stats(
     if not re.fullmatch(r"[A-Z,]+", gates):
         raise ValueError(f"bad abc gate list: {gates!r}")
     package = f"{YOSYS_PACKAGE} {version}"
-    if not design.actuators:  # no outputs: yosys would optimise the module away
+    if not design.functions:  # no outputs: yosys would optimise the module away
         return {"num_cells": 0, "cells": {}, "gates": gates, "nor_gates": 0, "nor_cells": {},
-                "logic_depth": 0, "yosys": None, "yosys_package": package}
+                "logic_depth": 0, "yosys": None, "flip_flops": 0, "flip_flop_cells": {},
+                "yosys_package": package}
     key = (_anonymous_verilog(design), gates)
     with _LOCK:
         hit = _CACHE.get(key)
@@ -133,7 +158,7 @@ def synthesis_stats(
         with _LOCK:
             _CACHE[key] = hit
     return {**hit, "cells": dict(hit["cells"]), "nor_cells": dict(hit["nor_cells"]),
-            "yosys_package": package}
+            "flip_flop_cells": dict(hit["flip_flop_cells"]), "yosys_package": package}
 
 
 def gate_count(

@@ -48,14 +48,59 @@ class DesignFile:
     reference: str | None
 
 
+def _memory_bits(doc: Mapping, path: Path) -> int:
+    """The file's ``memory_bits`` (0 when absent: a file without memory, or of format 1)."""
+    from .hardware import DESIGN_FORMAT, MAX_MEMORY_BITS
+
+    fmt = doc.get("format", 1)
+    if isinstance(fmt, bool) or not isinstance(fmt, int) or not 1 <= fmt <= DESIGN_FORMAT:
+        raise DesignFileError(f"{path}: format must be an integer in 1..{DESIGN_FORMAT} (this "
+                              f"version reads up to {DESIGN_FORMAT}); got {fmt!r}")
+    bits = doc.get("memory_bits", 0)
+    if isinstance(bits, bool) or not isinstance(bits, int) or not 0 <= bits <= MAX_MEMORY_BITS:
+        raise DesignFileError(f"{path}: memory_bits must be an integer in 0..{MAX_MEMORY_BITS}; "
+                              f"got {bits!r}")
+    return bits
+
+
+def _memory_table(doc: Mapping, bits: int, codes: Sequence[int], path: Path
+                  ) -> dict[tuple[int, int], tuple[int, int]]:
+    """``memory_table`` as {(code, memory): (mode, next)}; DesignFileError on a wrong size."""
+    states = 1 << bits
+    raw = doc["memory_table"]
+    if not isinstance(raw, Mapping) or sorted(int(c) for c in raw) != sorted(codes):
+        raise DesignFileError(f"{path}: memory_table must list exactly its regions, each once")
+    table = {}
+    for c, rows in raw.items():
+        if not isinstance(rows, list) or len(rows) != states or any(
+                not isinstance(r, list) or len(r) != 2 for r in rows):
+            raise DesignFileError(
+                f"{path}: memory_table must give each region {states} [mode, next state] "
+                f"pairs (one per memory state, memory_bits {bits}); region {c} has "
+                f"{len(rows) if isinstance(rows, list) else type(rows).__name__}")
+        for m, (mode, nxt) in enumerate(rows):
+            if not 0 <= int(nxt) < states:
+                raise DesignFileError(f"{path}: memory_table next states must be in "
+                                      f"0..{states - 1}; region {c} has {nxt}")
+            table[(int(c), m)] = (int(mode), int(nxt))
+    return table
+
+
 def load_design_file(path: str | Path, scn: Scenario) -> DesignFile:
-    """Read ``design.json`` and rebuild its logic; refuse a design made on another scenario."""
+    """Read ``design.json`` and rebuild its logic; refuse a design made on another scenario.
+
+    Format 2 (docs/method.md §9.6) adds ``memory_bits`` and, for b > 0, ``memory_table``;
+    a file without ``format`` is read as format 1 (no memory)."""
     path = Path(path)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(doc, dict):
+            raise TypeError("not a JSON object")
+        bits = _memory_bits(doc, path)
         sensors = parse_sensors(list(doc["sensors"]), scn)
-        table = {int(c): int(m) for c, m in doc["table"].items()}
         codes = [int(c) for c in doc["regions"]]
+        table = _memory_table(doc, bits, codes, path) if bits else \
+            {int(c): int(m) for c, m in doc["table"].items()}
         modes = [int(m) for m in doc["modes"]]
     except (OSError, UnicodeDecodeError) as err:
         raise DesignFileError(f"{path}: cannot be read ({err})") from None
@@ -71,30 +116,36 @@ def load_design_file(path: str | Path, scn: Scenario) -> DesignFile:
             f"{made_on}), not on --scenario '{scn.name}' ({here}); score it on the scenario "
             "it was made with (noise options may still change its noise)")
     name = str(metrics.get("name") or ",".join(c.name for c in sensors))
-    if set(codes) != set(table):
+    if not bits and set(codes) != set(table):
         raise DesignFileError(f"{path}: its table does not list exactly its regions")
-    policy, hardware = built_policy(scn, sensors, table, modes)
+    policy, hardware = built_policy(scn, sensors, table, modes, memory_bits=bits)
     return DesignFile(path, name, policy, hardware, metrics.get("scenario_fingerprint"),
                       metrics.get("reference"))
 
 
-def built_policy(scn: Scenario, sensors, table: Mapping[int, int],
-                 modes: Sequence[int] | None = None) -> tuple[Policy, str]:
-    """A design's table (region code → mode) as its hardware behaves: every code's mode
-    from the minimised logic (don't-cares included), and a line saying so. Past the
-    minimiser's sensor limit no logic is built: codes outside D then get σ0."""
-    from .hardware import MAX_LOGIC_SENSORS, design_from_policy
+def built_policy(scn: Scenario, sensors, table: Mapping, modes: Sequence[int] | None = None,
+                 *, memory_bits: int = 0) -> tuple[Policy, str]:
+    """A design's table (region code → mode; with ``memory_bits`` > 0 {(code, memory):
+    (mode, next)}) as its hardware behaves: every code's mode (and next state) from the
+    minimised logic (don't-cares included), and a line saying so. Past the minimiser's
+    sensor limit no logic is built: codes outside D then get σ0 (and keep the state)."""
+    from .hardware import MAX_LOGIC_SENSORS, design_from_policy, mealy_design
+    from .policies import MemoryPolicy
     from .stages.sensors import logic_policy
 
     if len(sensors) > MAX_LOGIC_SENSORS:
-        return RegionPolicy(sensors, table), (
-            "table: codes outside the workspace get σ0 (no logic is built past "
-            f"{MAX_LOGIC_SENSORS} sensors)")
-    used = sorted(set(table.values()) if modes is None else set(modes))
-    logic = design_from_policy([c.name for c in sensors], sorted(table), dict(table),
-                               [m for m in used if m != 0])
-    return logic_policy(sensors, logic), ("built logic: every code's mode from the minimised "
-                                          "circuit (don't-cares included)")
+        policy = MemoryPolicy(sensors, table, memory_bits) if memory_bits else \
+            RegionPolicy(sensors, table)
+        return policy, ("table: codes outside the workspace get σ0 (no logic is built past "
+                        f"{MAX_LOGIC_SENSORS} sensors)")
+    values = [v[0] for v in table.values()] if memory_bits else list(table.values())
+    used = [m for m in sorted(set(values) if modes is None else set(modes)) if m != 0]
+    names = [c.name for c in sensors]
+    logic = mealy_design(names, sorted({c for c, _ in table}), table, used, memory_bits) \
+        if memory_bits else design_from_policy(names, sorted(table), dict(table), used)
+    what = "mode" if not memory_bits else "mode and next memory state"
+    return logic_policy(sensors, logic), (f"built logic: every code's {what} from the "
+                                          "minimised circuit (don't-cares included)")
 
 
 def noise_notes(scn: Scenario, ideal: bool) -> list[str]:

@@ -18,7 +18,7 @@ import numpy as np
 from ..describe import named_region_counts
 from ..io import relative_path
 from ..metrics import Evaluation, evaluate, ideal_reference
-from ..policies import Policy, RegionPolicy
+from ..policies import MemoryPolicy, Policy, RegionPolicy
 from ..scenario import Scenario, quiet_fingerprint
 from ..sensors import (
     NAMED_DESIGNS,
@@ -76,18 +76,26 @@ def default_reference(scn: Scenario) -> Policy:
     return actuation_first_cached(scn).final
 
 
-def logic_policy(sensors: tuple[Comparator, ...], logic) -> RegionPolicy:
-    """Region policy whose mode for *every* code (2^n) comes from the minimised logic.
+def logic_policy(sensors: tuple[Comparator, ...], logic) -> RegionPolicy | MemoryPolicy:
+    """Region policy whose mode for *every* code (2^n) comes from the minimised logic; with
+    memory a :class:`MemoryPolicy` whose mode and next state for every (code, memory) pair
+    come from it (docs/method.md §9.6).
 
     Codes on which several enables are on (only possible off the care set) have no mode;
     they get σ0 here, and :func:`closed_loop_recheck` counts any visit to a don't-care.
     """
-    from ..hardware import evaluate_logic
+    from ..hardware import evaluate_logic, next_states
 
-    all_codes = np.arange(1 << len(sensors), dtype=np.int64)
-    modes = evaluate_logic(logic, all_codes)
-    return RegionPolicy(sensors, {int(c): int(m) for c, m in zip(all_codes, modes, strict=True)
-                                  if m > 0})
+    n, b = len(sensors), logic.memory_bits
+    all_codes = np.arange(1 << (n + b), dtype=np.int64)
+    modes = np.maximum(evaluate_logic(logic, all_codes), 0)
+    if not b:
+        return RegionPolicy(sensors, {int(c): int(m) for c, m
+                                      in zip(all_codes, modes, strict=True) if m > 0})
+    nxt = next_states(logic, all_codes)
+    mask = (1 << n) - 1
+    return MemoryPolicy(sensors, {(int(c) & mask, int(c) >> n): (int(m), int(x))
+                                  for c, m, x in zip(all_codes, modes, nxt, strict=True)}, b)
 
 
 def closed_loop_recheck(scn: Scenario, sensors: tuple[Comparator, ...], logic,
@@ -138,15 +146,36 @@ class SensorDesign:
     seconds: float = 0.0
     hardware: Any = field(default=None, repr=False)  # hardware.HardwareCheck
     optimisation: Mapping[str, Any] | None = None  # how an optimised table was found
+    memory_bits: int = 0  # > 0: ``table`` is {(code, memory): (mode, next memory)}
 
     @property
     def sensors(self) -> tuple[Comparator, ...]:
         return self.projection.sensors
 
     @property
-    def policy(self) -> RegionPolicy:
-        """The design as a region policy (what was evaluated)."""
+    def policy(self) -> RegionPolicy | MemoryPolicy:
+        """The design as a region policy, or with memory a Mealy policy (what was
+        evaluated)."""
+        if self.memory_bits:
+            return MemoryPolicy(self.sensors, dict(self.table), self.memory_bits)
         return RegionPolicy(self.sensors, dict(self.table))
+
+    @property
+    def region_modes(self) -> dict[int, int]:
+        """Code → mode of the design at memory state 0 (the whole table without memory):
+        what the design figure colours its regions by."""
+        if not self.memory_bits:
+            return dict(self.table)
+        return {int(c): int(v[0]) for (c, m), v in self.table.items() if m == 0}
+
+    def _table_record(self) -> dict:
+        """The table as JSON: code → mode, or with memory code → [[mode, next], ...] per
+        memory state (the ``design.json`` shape, docs/method.md §9.6)."""
+        codes = [int(c) for c in self.projection.codes]
+        if not self.memory_bits:
+            return {str(c): int(self.table[c]) for c in codes}
+        return {str(c): [list(self.table[(c, m)]) for m in range(1 << self.memory_bits)]
+                for c in codes}
 
     @property
     def nor_gates(self) -> int | None:
@@ -180,7 +209,8 @@ class SensorDesign:
         ev = self.evaluation
         return {"sensors": list(self.projection.sensor_names),
                 "regions": self.projection.n_regions,
-                "table": {str(int(c)): int(self.table[int(c)]) for c in self.projection.codes},
+                "table": self._table_record(),
+                "memory_bits": self.memory_bits,
                 "logic": self.logic.expression_strings("variables"),
                 "entropy_nats": ev.entropy_nats, "kl_nats": ev.kl_nats,
                 "mean_cost": ev.mean_cost, "mean_final_distance": ev.mean_final_distance,
@@ -205,7 +235,8 @@ class SensorDesign:
         fit = fabrication_record(self.logic, None if self.hardware is None
                                  else self.hardware.stats)["genetic_fit"]
         return {"inputs": self.logic.truth.n_sensors, "outputs": len(self.logic.actuators),
-                "gates": self.gates, "nor_gates": self.nor_gates,
+                "gates": self.gates, "flip_flops": None if self.hardware is None
+                else self.hardware.flip_flops, "nor_gates": self.nor_gates,
                 "logic_depth": self.logic_depth, "genetic_fit": fit["fits"],
                 "genetic_exceeds": fit["exceeds"],
                 "logic": self.logic.expression_strings("variables"),
@@ -250,8 +281,8 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
                    iterate: bool = False, max_rounds: int = 10, design_table: str = "one_pass",
                    eval_reference: str | None = "mpc", figures: bool = True, bench: bool = True,
                    reference_label: str | None = None,
-                   choose_table: Callable[[ProjectionResult], tuple[Mapping[int, int], Mapping]]
-                   | None = None) -> SensorDesign:
+                   choose_table: Callable[[ProjectionResult], tuple[Mapping, Mapping]]
+                   | None = None, memory_bits: int = 0) -> SensorDesign:
     """Project ``reference`` onto ``sensors_spec`` and turn the result into hardware.
 
     Paper Alg. 2; docs/method.md §8, §9. ``reference`` defaults to Algorithm 1's final policy;
@@ -268,7 +299,8 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
     the design figure there. Sensors are validated first, so a
     bad specification computes and writes nothing. ``choose_table(projection)`` (with
     ``design_table="optimised"``) gives the table to build instead, and the record of how
-    it was found (the table optimiser, docs/method.md §17).
+    it was found (the table optimiser, docs/method.md §17); with ``memory_bits`` > 0 (only
+    with ``choose_table``) that table is a memory table, as :func:`table_design` takes.
     """
     t0 = time.perf_counter()
     sensors = parse_sensors(sensors_spec, scn) if isinstance(sensors_spec, str) else \
@@ -280,6 +312,9 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
         raise ValueError("design_table='optimised' goes with choose_table, and only it")
     if design_table == "iterated" and not iterate:
         raise ValueError("design_table='iterated' needs iterate=True")
+    if memory_bits and choose_table is None:
+        raise ValueError("memory_bits > 0 needs choose_table: a projection makes no memory "
+                         "table")
     label = reference_label or ("actuation_first" if reference is None
                                 else type(reference).__name__)
     if reference is None:
@@ -294,55 +329,116 @@ def project_design(scn: Scenario, sensors_spec, reference: Policy | None = None,
     optimisation = None
     if choose_table is not None:
         chosen, optimisation = choose_table(res)
-        table = {int(c): int(m) for c, m in chosen.items()}
+        table = dict(chosen) if memory_bits else {int(c): int(m) for c, m in chosen.items()}
     ev_it = None
     if iterate and design_table != "iterated":
         ev_it = evaluate(scn, res.policy, name=f"{name} (iterated)", reference=ref)
     return table_design(scn, res, table, name=name, design_table=design_table, reference=ref,
                         reference_label=label, out=out, figures=figures, bench=bench, t0=t0,
                         iterated_evaluation=ev_it, iterated_is_design=iterate
-                        and design_table == "iterated", optimisation=optimisation)
+                        and design_table == "iterated", optimisation=optimisation,
+                        memory_bits=memory_bits)
 
 
-def table_design(scn: Scenario, record, table: Mapping[int, int], *, name: str,
+#: recorded runs, and most steps of each, that a memory design's bench replays
+REPLAY_RUNS, REPLAY_STEPS = 3, 200
+
+
+def recorded_steps(scn: Scenario, policy: MemoryPolicy, starts: np.ndarray,
+                   care_codes: Sequence[int], max_steps: int = REPLAY_STEPS
+                   ) -> list[list[tuple[int, int, int, int]]]:
+    """(code, memory read, mode, next memory) at each step of recorded quiet-sensor runs of
+    ``policy`` from ``starts``, each cut where the cell stops or leaves the care codes: the
+    sequences the bench of a design with memory replays (docs/method.md §9.6)."""
+    from ..noise import noise_of, with_noise
+
+    world = with_noise(scn, sensor=0.0) if noise_of(scn).sensor > 0 else scn
+    res = rollout(world, policy, starts, record=True)
+    codes = sensed_codes(res.states[:, :-1], world, policy.sensors)
+    care = {int(c) for c in care_codes}
+    runs = []
+    for i in range(len(starts)):  # formatting recorded arrays, not simulating
+        steps = []
+        for t in range(min(int(res.steps_taken[i]), max_steps)):
+            code, mem = int(codes[i, t]), int(res.memory[i, t])
+            if code not in care:
+                break
+            mode, nxt = policy.table[(code, mem)]
+            steps.append((code, mem, mode, nxt))
+        runs.append(steps)
+    return runs
+
+
+def _memory_table(table: Mapping, codes: np.ndarray, bits: int
+                  ) -> dict[tuple[int, int], tuple[int, int]]:
+    """A memory table checked to cover exactly every region code × memory state."""
+    want = {(int(c), m) for c in codes for m in range(1 << bits)}
+    got = {(int(c), int(m)): (int(v[0]), int(v[1])) for (c, m), v in table.items()}
+    if set(got) != want:
+        missing, extra = sorted(want - set(got)), sorted(set(got) - want)
+        raise ValueError(f"a memory table with memory_bits {bits} maps every (region code, "
+                         f"memory state) pair, 0..{(1 << bits) - 1}; missing {missing[:5]}, "
+                         f"extra {extra[:5]}")
+    return got
+
+
+def table_design(scn: Scenario, record, table: Mapping, *, name: str,
                  design_table: str, reference, reference_label: str,
                  out: str | Path | None = None, figures: bool = True, bench: bool = True,
                  t0: float | None = None, iterated_evaluation: Evaluation | None = None,
-                 iterated_is_design: bool = False, optimisation: Mapping | None = None
-                 ) -> SensorDesign:
+                 iterated_is_design: bool = False, optimisation: Mapping | None = None,
+                 memory_bits: int = 0) -> SensorDesign:
     """A table over the regions of ``record.sensors`` (``record``: the projection or the
     learning that made it, with its ``sensors`` and candidate ``modes``) turned into a
     scored, built design: evaluation against ``reference`` (h, KL, cost, final distance),
     minimised logic, gate counts, bench, closed-loop re-check, exports into ``out``;
-    ``optimisation`` the table optimiser's record when it chose the table."""
-    from ..hardware import check_hardware, design_from_policy
+    ``optimisation`` the table optimiser's record when it chose the table.
+
+    With ``memory_bits`` b > 0, ``table`` is {(code, m): (mode, next m)} over every region
+    code of ``sensed_regions(scn, record.sensors).codes`` × m in 0..2^b-1 (ValueError
+    otherwise); it is scored as a :class:`MemoryPolicy`, built with the state register
+    (docs/method.md §9.6), and its bench also replays :data:`REPLAY_RUNS` recorded runs."""
+    from ..hardware import check_hardware, design_from_policy, mealy_design
 
     t0 = time.perf_counter() if t0 is None else t0
     sensors = record.sensors
-    table = dict(table)
-    ev = evaluate(scn, RegionPolicy(sensors, table), name=name, reference=reference)
     rmap = sensed_regions(scn, sensors)
     codes = np.asarray(rmap.codes, dtype=np.int64)
-    logic = design_from_policy([s.name for s in sensors], codes,
-                               {int(c): int(table[int(c)]) for c in codes},
-                               [m for m in record.modes if m != 0])
+    modes = [m for m in record.modes if m != 0]
+    names = [s.name for s in sensors]
+    replay = None
+    if memory_bits:
+        MemoryPolicy(sensors, {}, memory_bits)  # the bit count is checked before any work
+        table = _memory_table(table, codes, memory_bits)
+        policy: Policy = MemoryPolicy(sensors, table, memory_bits)
+        ev = evaluate(scn, policy, name=name, reference=reference)
+        logic = mealy_design(names, codes, table, modes, memory_bits)
+        starts = initial_conditions(scn, ev.n, ev.seed)[:REPLAY_RUNS]
+        replay = recorded_steps(scn, policy, starts, codes)
+    else:
+        table = dict(table)
+        ev = evaluate(scn, RegionPolicy(sensors, table), name=name, reference=reference)
+        logic = design_from_policy(names, codes, {int(c): int(table[int(c)]) for c in codes},
+                                   modes)
     recheck = closed_loop_recheck(scn, sensors, logic, ev, codes)
-    hw = check_hardware(logic, bench=bench)
+    hw = check_hardware(logic, bench=bench, replay=replay)
     design = SensorDesign(name=name, scenario=scn, projection=record, table=table,
                           design_table=design_table, region_map=rmap, evaluation=ev,
                           logic=logic, gates=hw.gates, recheck=recheck,
                           iterated_evaluation=ev if iterated_is_design else iterated_evaluation,
                           bench_passed=hw.bench_passed, reference=reference_label,
                           seconds=time.perf_counter() - t0, hardware=hw,
-                          optimisation=optimisation)
+                          optimisation=optimisation, memory_bits=int(memory_bits))
     if out is not None:
-        design = replace(design, files=write_design(design, out, figures=figures))
+        design = replace(design, files=write_design(design, out, figures=figures,
+                                                    replay=replay))
     return design
 
 
-def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True
-                 ) -> dict[str, Path]:
-    """Write the hardware exports, projection record and design figure into ``out``.
+def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True,
+                 replay=None) -> dict[str, Path]:
+    """Write the hardware exports, projection record and design figure into ``out`` (the
+    bench of a design with memory replays ``replay``, see :func:`recorded_steps`).
 
     Returns key → written path (``design.json`` is written last: it marks a complete set).
     """
@@ -361,18 +457,18 @@ def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True
                 "cell_fingerprint": quiet_fingerprint(design.scenario)}
     for key in ("sensors", "regions", "table", "logic", "logic_by_sensor", "literals", "terms",
                 "inputs", "outputs", "gates", "nor_gates", "logic_depth", "genetic_fit",
-                "genetic_exceeds"):
+                "genetic_exceeds", "memory_bits", "flip_flops"):
         # design.json and fabrication.json state these themselves
         metrics.pop(key, None)
     paths: dict[str, Path] = {}
     paths[kind] = write_json(out / f"{kind}.json", record)
     if figures:
-        fig = design_figure(design.scenario, design.name, design.region_map, design.table,
-                            logic=design.logic, summary=_caption(design))
+        fig = design_figure(design.scenario, design.name, design.region_map,
+                            design.region_modes, logic=design.logic, summary=_caption(design))
         for p in save_figure(fig, out / "design"):
             paths[f"figure_{p.suffix[1:]}"] = p
     paths |= export_design(design.logic, out, metrics, colors=MODE_COLORS,
-                           check=design.hardware)  # design.json last
+                           check=design.hardware, replay=replay)  # design.json last
     return paths
 
 
@@ -380,8 +476,11 @@ def _caption(design: SensorDesign) -> str:
     ev = design.evaluation
     kl = "—" if ev.kl_nats is None else f"{ev.kl_nats:.3f}"
     h = "—" if ev.entropy_nats is None else f"{ev.entropy_nats:.3f}"
+    memory = "" if not design.memory_bits else (
+        f", {design.memory_bits} memory bit(s): regions coloured by the mode at memory 0")
     return (f"{design.projection.n_regions} regions, h = {h} nats, KL = {kl} nats, "
-            f"gates = {design.gates} ({design.nor_gates} NOR/NOT, depth {design.logic_depth})")
+            f"gates = {design.gates} ({design.nor_gates} NOR/NOT, depth {design.logic_depth})"
+            + memory)
 
 
 # ----------------------------------------------------------------------------------------

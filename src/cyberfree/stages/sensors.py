@@ -42,6 +42,8 @@ __all__ = [
     "default_reference",
     "logic_policy",
     "project_design",
+    "recorded_steps",
+    "table_design",
     "run_stage",
     "sensor_library_summary",
 ]

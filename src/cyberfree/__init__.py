@@ -97,7 +97,8 @@ __all__ = [
     "explore_designs", "export_stored", "project", "with_noise", "load_design_file",
     "built_policy", "score_policy", "robustness_curve", "failure_scores",
     "learn_design", "optimise_design", "compare_stores", "optimise_table", "table_front",
-    "table_objective", "project_design", "table_design", "run_bench", "run_reproduction", "sensing_first",
+    "table_objective", "project_design", "table_design", "run_bench", "run_reproduction",
+    "sensing_first",
     "MPC", "Comparator", "ContinuousMPC", "ContinuousRegionPolicy", "Evaluation", "FixedMode",
     "MemoryPolicy",
     "GraphEntropy", "MemoryLimitError", "Plan", "Policy", "RasterPolicy", "Reference", "RegionMap",
@@ -106,5 +107,6 @@ __all__ = [
     "distinct_comparators", "equivalence_classes", "evaluate", "evaluate_controller",
     "graph_entropy", "ideal_reference", "initial_conditions", "kl_divergence", "load_policy",
     "load_scenario", "mode_insertion_gradient", "paper_scenario", "parse_sensors",
-    "region_codes", "region_map", "rollout", "sensed_regions", "scenario_facts", "simulate_one", "transition_entropy",
+    "region_codes", "region_map", "rollout", "sensed_regions", "scenario_facts", "simulate_one",
+    "transition_entropy",
 ]

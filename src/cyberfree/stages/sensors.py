@@ -209,10 +209,10 @@ class SensorDesign:
     def summary(self) -> dict:
         """The ``design project-sensors --json`` contract."""
         ev = self.evaluation
+        memory = {"memory_bits": self.memory_bits} if self.memory_bits else {}
         return {"sensors": list(self.projection.sensor_names),
                 "regions": self.projection.n_regions,
-                "table": self._table_record(),
-                "memory_bits": self.memory_bits,
+                "table": self._table_record(), **memory,
                 "logic": self.logic.expression_strings("variables"),
                 "entropy_nats": ev.entropy_nats, "kl_nats": ev.kl_nats,
                 "mean_cost": ev.mean_cost, "mean_final_distance": ev.mean_final_distance,
@@ -236,15 +236,16 @@ class SensorDesign:
 
         fit = fabrication_record(self.logic, None if self.hardware is None
                                  else self.hardware.stats)["genetic_fit"]
+        memory = {} if not self.memory_bits else {
+            "flip_flops": None if self.hardware is None else self.hardware.flip_flops}
         return {"inputs": self.logic.truth.n_sensors, "outputs": len(self.logic.actuators),
-                "gates": self.gates, "flip_flops": None if self.hardware is None
-                else self.hardware.flip_flops, "nor_gates": self.nor_gates,
+                "gates": self.gates, "nor_gates": self.nor_gates,
                 "logic_depth": self.logic_depth, "genetic_fit": fit["fits"],
                 "genetic_exceeds": fit["exceeds"],
                 "logic": self.logic.expression_strings("variables"),
                 "logic_by_sensor": self.logic.expression_strings("sensors"),
                 "literals": self.logic.n_literals, "terms": self.logic.n_terms,
-                "testbench_passed": self.bench_passed}
+                "testbench_passed": self.bench_passed, **memory}
 
     def metrics(self, root: Path | None = None) -> dict:
         """Everything measured about the design, JSON-ready (``metrics.json["projections"]``)."""

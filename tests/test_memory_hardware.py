@@ -113,8 +113,11 @@ def test_saved_memory_design_scores_as_the_memory_policy(built):
     assert res.exit_code == 0, res.output
     assert json.loads(res.output)["mean_cost"] == design.evaluation.mean_cost
     res = CliRunner().invoke(main, ["score", str(out / "design.json"), "--scenario",
-                                    str(scn_path), "--sensor-noise", "0.2", "--json"])
+                                    str(scn_path), "--sensor-noise", "0.2", "--diffusion",
+                                    "0.001", "--fail", "3", "--json"])
     assert res.exit_code == 0, res.output
+    noisy = json.loads(res.output)
+    assert noisy["noise"]["fail"] == [3] and noisy["mean_cost"] != design.evaluation.mean_cost
 
 
 def test_old_file_without_format_reads_as_no_memory(built, tmp_path):

@@ -141,8 +141,10 @@ def test_bad_memory_design_file_is_one_line_exit_2(built, tmp_path, change, rule
     doc = json.loads((out / "design.json").read_text()) | change
     bad = tmp_path / "design.json"
     bad.write_text(json.dumps(doc))
-    with pytest.raises(DesignFileError, match=rule.replace("[", r"\[")):
+    with pytest.raises(DesignFileError) as err:
         load_design_file(bad, scn)
+    assert str(err.value).startswith(f"{bad}: {rule}")
+    assert "not a design file" not in str(err.value)
     res = CliRunner().invoke(main, ["score", str(bad), "--scenario", str(scn_path)])
     assert res.exit_code == 2
     assert rule in res.stderr and res.stderr.count("\n") == 1

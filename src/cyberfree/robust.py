@@ -102,6 +102,8 @@ def load_design_file(path: str | Path, scn: Scenario) -> DesignFile:
         table = _memory_table(doc, bits, codes, path) if bits else \
             {int(c): int(m) for c, m in doc["table"].items()}
         modes = [int(m) for m in doc["modes"]]
+    except DesignFileError:
+        raise
     except (OSError, UnicodeDecodeError) as err:
         raise DesignFileError(f"{path}: cannot be read ({err})") from None
     except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as err:

@@ -123,7 +123,7 @@ def decision_diagram(
 
     ``order`` is the sensor test order (root first). By default it is chosen greedily:
     position by position, the sensor that gives the fewest decision nodes (ties keep
-    the given sensor order). Memory bits are inputs like the sensors (§9.6).
+    the given sensor order). Memory bits are inputs like the sensors (docs/method.md §9.6).
     """
     truth = design.truth if isinstance(design, LogicDesign) else design
     n = truth.n_inputs

@@ -701,7 +701,7 @@ def minimise(
     """Minimised SOP per used actuator (docs/method.md §9.1), verified on every occurring code.
 
     With memory (``truth.memory_bits`` > 0) the memory bits are inputs like the sensors,
-    and each next-state bit is one more output, minimised the same way (§9.6).
+    and each next-state bit is one more output, minimised the same way (docs/method.md §9.6).
 
     For each actuator, sympy ``SOPform`` (all unseen codes don't-cares) runs over the
     candidate supports: every smallest set of sensors that separates the actuator's codes

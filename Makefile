@@ -2,6 +2,8 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# test processes (pytest-xdist; each test file stays in one, so its fixtures are built once)
+TEST_WORKERS ?= 2
 
 .PHONY: setup test reproduce explore bench lint docs clean
 
@@ -15,7 +17,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 reproduce: $(STAMP)
 	$(BIN)/cyberfree reproduce --out results/
@@ -33,4 +35,4 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 
 clean:
-	rm -rf $(VENV) results explore-results
+	rm -rf $(VENV) results explore-results .test-kernels

@@ -5,12 +5,27 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+#: where the tests keep the kernels generated for cell models between runs (gitignored)
+KERNELS = Path(__file__).resolve().parent.parent / ".test-kernels"
+
 
 @pytest.fixture(scope="session")
 def scn():
     from cyberfree import paper_scenario
 
     return paper_scenario()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _shared_kernels(tmp_path_factory):
+    """The private cache's ``kernels`` folder is one kept between runs: a generated file is
+    named by a digest of everything it is made from, so a later run loads what numba
+    compiled for it instead of compiling it again (the rest of the cache stays per run)."""
+    link = tmp_path_factory.getbasetemp() / "cache" / "kernels"
+    KERNELS.mkdir(exist_ok=True)
+    link.parent.mkdir(parents=True, exist_ok=True)
+    if not link.exists():
+        link.symlink_to(KERNELS, target_is_directory=True)
 
 
 @pytest.fixture(autouse=True)

@@ -49,7 +49,14 @@ def test_evaluate_out_writes_files(tmp_path):
     assert (tmp_path / "ev" / "trajectories_zero.png").is_file()
 
 
-def test_bench_json_contract():
+def test_bench_json_contract(monkeypatch):
+    """The keys and their sense on small sizes (the paper's Monte Carlo sizes are
+    ``make bench``'s, benchmarks/bench_rollouts.py)."""
+    import cyberfree.bench as bench
+    from cyberfree import paper_scenario
+
+    small = paper_scenario().with_changes(montecarlo={"n_eval": 40, "n_projection": 20})
+    monkeypatch.setattr(bench, "paper_scenario", lambda: small)
     res = run("bench", "--n", "2000", "--repeats", "1", "--json")
     assert res.exit_code == 0, res.output
     data = json.loads(res.output)

@@ -22,6 +22,7 @@ from ..policies import RasterPolicy, mode_actuators
 from ..scenario import Scenario
 from ..sensors import Comparator, sensed_regions, sensor_pairs
 from ..simulate import initial_conditions
+from ..synthesis.memory_tables import mealy_table, split
 from ..synthesis.optimise import (
     RESTARTS,
     TableMemo,
@@ -70,9 +71,10 @@ class SweepInputs:
 
 @dataclass(frozen=True, eq=False)
 class ScoredTable:
-    """One distinct code → mode table of a sensor set, and its closed-loop scores."""
+    """One distinct code → mode table of a sensor set (or a Mealy table, (code, memory) →
+    (mode, next memory)), and its closed-loop scores."""
 
-    table: dict[int, int]
+    table: dict
     entropy_nats: float
     kl_nats: float
     mean_cost: float
@@ -137,18 +139,23 @@ def project_sensor_set(inputs: SweepInputs, sensors: Sequence[Comparator]
 
 
 def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
-                  vectors: Sequence[np.ndarray], starts: np.ndarray | None = None
-                  ) -> list[ScoredTable]:
+                  vectors: Sequence[np.ndarray], starts: np.ndarray | None = None, *,
+                  memory_bits: int = 0) -> list[ScoredTable]:
     """Closed-loop scores of region tables (one mode per code of ``codes``) over the
-    inputs' evaluation starts, in one compiled call."""
+    inputs' evaluation starts, in one compiled call. With ``memory_bits`` b > 0 the vectors
+    are Mealy tables (:mod:`cyberfree.synthesis.memory_tables`, R·2^b positions) and each
+    :attr:`ScoredTable.table` is (code, memory) → (mode, next memory)."""
     scn = inputs.scenario
     sensors = tuple(sensors)
     starts = inputs.starts if starts is None else starts
     gx, gy = scn.montecarlo.kl_grid
     (x0, x1), (y0, y1) = scn.bounds
     hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
-    tables = [{int(c): int(m) for c, m in zip(codes, vec, strict=True)} for vec in vectors]
-    runs = _table_runs(scn, sensors, codes, vectors, starts, hbox)
+    if memory_bits:
+        tables = [mealy_table(codes, vec, memory_bits) for vec in vectors]
+    else:
+        tables = [{int(c): int(m) for c, m in zip(codes, vec, strict=True)} for vec in vectors]
+    runs = _table_runs(scn, sensors, codes, vectors, starts, hbox, memory_bits)
     goal = scn.goal_state[:2]
     alpha = scn.montecarlo.kl_alpha
     n = len(starts)
@@ -168,11 +175,12 @@ _Run = tuple[float, np.ndarray, np.ndarray, np.ndarray]
 
 
 def _table_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarray,
-                vectors: Sequence[np.ndarray], starts: np.ndarray, hbox: np.ndarray
-                ) -> list[_Run]:
+                vectors: Sequence[np.ndarray], starts: np.ndarray, hbox: np.ndarray,
+                memory_bits: int = 0) -> list[_Run]:
     """Every table of a sensor set in one call of the cell model's generated scoring loop,
     with the noise of the scenario's world; trajectory i draws its noise as start i, as
-    :func:`cyberfree.metrics.evaluate` draws it."""
+    :func:`cyberfree.metrics.evaluate` draws it. Mealy tables (``memory_bits`` > 0) run in
+    the loop with memory, their transitions over (region, memory) nodes."""
     from ..code_index import pair_slots, region_index
     from ..models.generate import kernels_for
     from ..noise import noise_of
@@ -181,9 +189,15 @@ def _table_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarra
     cell = scn.cell_model
     k = len(sensors)
     n_nodes = len(codes)
-    modes = np.zeros((len(vectors), n_nodes + 1), np.int64)  # last column: off-D codes, σ0
+    nmem = 1 << memory_bits
+    # the last node: codes off D, σ0 (and, with memory, the state kept)
+    modes = np.zeros((len(vectors), (n_nodes + 1) * nmem), np.int64)
+    mnext = np.tile(np.arange(nmem, dtype=np.int64), (len(vectors), n_nodes + 1))
     for t, vec in enumerate(vectors):
-        modes[t, :n_nodes] = vec
+        if memory_bits:
+            modes[t, :n_nodes * nmem], mnext[t, :n_nodes * nmem] = split(vec, memory_bits)
+        else:
+            modes[t, :n_nodes] = vec
     direct, node_keys, node_vals, node_shift = region_index(codes, k)
     gx, gy = scn.montecarlo.kl_grid
     noise = noise_of(scn)
@@ -192,14 +206,19 @@ def _table_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarra
     prows = np.ascontiguousarray(cell.broken_rows(scn, acts, noise.fail) if noise.fail else acts)
     gk = kernels_for(type(cell), cell.dim, acts.shape[1], scn.n_sources, len(par))
     noisy = npar[0] > 0.0 or npar[1] != 0.0
-    fn = gk.score_tables_noisy if noisy else gk.score_tables_quiet
+    if memory_bits:
+        fn = gk.score_memory_noisy if noisy else gk.score_memory_quiet
+        table_args: tuple = (modes, mnext, nmem, memory_bits)
+    else:
+        fn = gk.score_tables_noisy if noisy else gk.score_tables_quiet
+        table_args = (modes,)
     nidx = np.arange(len(starts), dtype=np.int64)
-    slots = pair_slots(n_nodes)
+    slots = pair_slots(n_nodes * nmem)
     while True:  # more distinct transitions than slots (rare): again with four times as many
         cost, final, hist, pair_keys, pair_counts, full = fn(
             np.ascontiguousarray(starts), nidx, np.uint64(noise.seed), float(npar[0]),
             bool(npar[1]), stride, scn.steps, scn.dt, scn.dynamics.eps ** 2, par,
-            sensor_pairs(sensors), modes, direct, node_keys, node_vals, node_shift, slots,
+            sensor_pairs(sensors), *table_args, direct, node_keys, node_vals, node_shift, slots,
             np.ascontiguousarray(scn.source_xy), prows, np.ascontiguousarray(scn.goal_state),
             np.ascontiguousarray(scn.Q), np.ascontiguousarray(scn.P1), hbox, gx, gy)
         if not full.any():
@@ -210,15 +229,17 @@ def _table_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarra
 
 
 def table_scorer(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
-                 starts: np.ndarray, ideal: Reference):
-    """The table optimiser's scorer: (T, R) mode vectors → cost, KL to ``ideal``, entropy
-    over ``starts``, by :func:`score_vectors` (the sweep's own kernels)."""
+                 starts: np.ndarray, ideal: Reference, memory_bits: int = 0):
+    """The table optimiser's scorer: (T, R) mode vectors (or (T, R·2^b) Mealy vectors with
+    ``memory_bits`` b) → cost, KL to ``ideal``, entropy over ``starts``, by
+    :func:`score_vectors` (the sweep's own kernels)."""
     from dataclasses import replace
 
     with_ideal = replace(inputs, ideal=ideal)
 
     def score(vectors: np.ndarray) -> TableScores:
-        scored = score_vectors(with_ideal, sensors, codes, list(vectors), starts)
+        scored = score_vectors(with_ideal, sensors, codes, list(vectors), starts,
+                               memory_bits=memory_bits)
         return TableScores(np.array([s.mean_cost for s in scored]),
                            np.array([s.kl_nats for s in scored]),
                            np.array([s.entropy_nats for s in scored]))

@@ -484,11 +484,17 @@ def _bins(t: _Text, indent: int) -> None:
 
 
 def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
-           has_noise: bool, has_reading: bool) -> None:
+           has_noise: bool, has_reading: bool, memory: bool = False) -> None:
     """Table scoring (the explore sweep's inner loop): every region table of one sensor set
     from the same starts, each table's cost, final state, occupancy histogram and region
-    transitions (hashed code pairs), tables in parallel."""
-    name = f"score_tables_{'noisy' if noisy else 'quiet'}"
+    transitions (hashed code pairs), tables in parallel. With ``memory``, Mealy tables
+    (``score_memory_*``): (region, memory state) → mode and next state, memory 0 at every
+    start, the transitions those of (region, memory) nodes (:func:`cyberfree.metrics.fsm_nodes`)."""
+    world = "noisy" if noisy else "quiet"
+    name = f"score_{'memory' if memory else 'tables'}_{world}"
+    block = f"_score_memory_block_{world}" if memory else "_score_block"
+    mtab = ", mnext, nmem" if memory else ""  # a Mealy table's next states and their count
+    mscr, mrow = (", mem", ", mnext[tb], nmem") if memory else ("", "")
     st = [f"S[{q}, lane]" for q in range(d)]
     s_lane = _tuple(st)
     row = _tuple([f"R[{j}, lane]" for j in range(k)])
@@ -496,17 +502,22 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
     nx = [f"x{q}" for q in range(d)]
     t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
       f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, dt, eps2, par_array,",
-      "        sens, modes, direct, node_keys, node_vals, node_shift, n_slots, src, prows,",
+      f"        sens, modes{mtab}, {'mbits, ' if memory else ''}direct, node_keys, node_vals, "
+      "node_shift, n_slots, src, prows,",
       "        goal, Q, P1, hbox, gx, gy):",
-      '    """Fixed-horizon rollouts of every table of ``modes`` (T, R + 1: the mode of each',
-      "    region of D, column R for codes that are no region of D) from ``starts``; the cell",
+      '    """Fixed-horizon rollouts of every table of ``modes`` (T, R + 1: the mode of each'
+      if not memory else
+      '    """Fixed-horizon rollouts of every table of ``modes`` and ``mnext`` (T, (R + 1) M:',
+      "    region of D, column R for codes that are no region of D) from ``starts``; the cell"
+      if not memory else
+      "    index region · M + memory, region R for codes no region of D) from ``starts``; the cell",
       "    acts on the code it reads (noisy with receptor noise), the records are the",
       "    noiseless codes and positions of the states it visits (docs/explore.md).\"\"\"",
       f"    pt = {_par_tuple('par_array', npar)}",
       "    n = starts.shape[0]",
       "    n_tab = modes.shape[0]",
-      "    n_nodes = modes.shape[1] - 1",
-      "    k_bits = sens.shape[0]",
+      "    n_nodes = modes.shape[1] // nmem - 1" if memory else "    n_nodes = modes.shape[1] - 1",
+      "    k_bits = sens.shape[0] + mbits" if memory else "    k_bits = sens.shape[0]",
       "    pair_shift = 64 - int(np.log2(n_slots))",
       "    skey = seed_key(nseed)",
       "    diag = is_diagonal(Q)",
@@ -532,19 +543,23 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "        run = np.zeros(BLOCK, np.int64)",
       "        acc = np.zeros(BLOCK, np.int64)",
       "        hb = np.zeros(BLOCK, np.int64)",
-      "        tdir = modes[tb][direct]  # code → mode in one gather where codes index directly",
+      *(["        mem = np.zeros(BLOCK, np.int64)", "        tdir = np.zeros(BLOCK, np.int64)"]
+        if memory else ["        tdir = modes[tb][direct]  # code → mode in one gather where "
+                        "codes index directly"]),
       "        for b in range(nblocks):",
-      "            full[tb] |= _score_block(",
-      "                S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb, tdir, b * BLOCK,",
+      f"            full[tb] |= {block}(",
+      f"                S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb, tdir{mscr}, "
+      "b * BLOCK,",
       "                tb, starts, nidx, skey, sensor, draws, stride, steps, dt, eps2, pt, sens,",
-      "                modes[tb], direct, node_keys, node_vals, node_shift, n_nodes, k_bits,",
+      f"                modes[tb]{mrow}, direct, node_keys, node_vals, "
+      "node_shift, n_nodes, k_bits,",
       "                pair_shift, src, prows, goal, Q, P1, diag, hbox, hist[tb].reshape(-1),",
       "                gy, pair_keys[tb], pair_counts[tb], cost[tb], final[tb])",
       "    return cost, final, hist, pair_keys, pair_counts, full", "", "")
     t(0, "@njit(cache=True, error_model='numpy')",
-      "def _score_block(S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb, tdir, i0, tb,",
+      f"def {block}(S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb, tdir{mscr}, i0, tb,",
       "                 starts, nidx, skey, sensor, draws, stride, steps, dt, eps2, par, sens,",
-      "                 table, direct, node_keys, node_vals, node_shift, n_nodes, k_bits,",
+      f"                 table{mtab}, direct, node_keys, node_vals, node_shift, n_nodes, k_bits,",
       "                 pair_shift, src, prows, goal, Q, P1, diag, hbox, hist, gy, pkeys,",
       "                 pcounts, cost, final):",
       '    """One block of lanes of one table; True when its transition slots ran out."""',
@@ -562,11 +577,12 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "        i = i0 + lane if lane < m else i0",
       *[f"        S[{q}, lane] = starts[i, {q}]" for q in range(d)],
       "        Js[lane] = 0.0",
+      *(["        mem[lane] = 0"] if memory else []),
       "        keys[lane] = lane_key(skey, nidx[i])")
     _read_all(t, 1, has_reading, st, nsrc)
     t(1, "block_codes(ld, sens, cb)",
       "for lane in range(m):",
-      "    prev[lane] = cb[lane]",
+      "    prev[lane] = cb[lane] * nmem" if memory else "    prev[lane] = cb[lane]",
       "    run[lane] = 0")
     _bins(t, 1)
     t(1,
@@ -587,13 +603,31 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
     else:
         t(2, "for lane in range(BLOCK):",
           "    rd[lane] = cb[lane]")
-    t(2, "if is_direct:",
-      "    for lane in range(BLOCK):",
-      "        acc[lane] = tdir[rd[lane]]",
-      "else:",
-      "    for lane in range(BLOCK):",
-      "        acc[lane] = table[node_of(rd[lane], direct, node_keys, node_vals, node_shift,",
-      "                                  n_nodes)]")
+    if memory:  # tdir: the region of the code read; (region, memory) → mode, next state
+        t(2, "if is_direct:",
+          "    for lane in range(BLOCK):",
+          "        tdir[lane] = direct[rd[lane]]",
+          "else:",
+          "    for lane in range(BLOCK):",
+          "        tdir[lane] = node_of(rd[lane], direct, node_keys, node_vals, node_shift,",
+          "                             n_nodes)",
+          "for lane in range(BLOCK):",
+          "    acc[lane] = table[tdir[lane] * nmem + mem[lane]]")
+        if noisy:  # the final state's memory as fsm_nodes reads it: at the noiseless code
+            t(2, "if k == steps - 1 and sensor > 0.0:",
+              "    for lane in range(BLOCK):",
+              "        tdir[lane] = node_of(cb[lane], direct, node_keys, node_vals, node_shift,",
+              "                             n_nodes)")
+        t(2, "for lane in range(BLOCK):",
+          "    mem[lane] = mnext[tdir[lane] * nmem + mem[lane]]")
+    else:
+        t(2, "if is_direct:",
+          "    for lane in range(BLOCK):",
+          "        acc[lane] = tdir[rd[lane]]",
+          "else:",
+          "    for lane in range(BLOCK):",
+          "        acc[lane] = table[node_of(rd[lane], direct, node_keys, node_vals, node_shift,",
+          "                                  n_nodes)]")
     _rows_and_draws(t, 2, k, nz, noisy and has_noise)
     for diag_v in (True, False):
         t(2, f"if {'' if diag_v else 'not '}diag:",
@@ -606,17 +640,19 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
         t(4, *[f"S[{q}, lane] = x{q}" for q in range(d)],
           f"Js[lane] += dt * ({_quad('Q', e, diag_v)})")
     _read_all(t, 2, has_reading, st, nsrc)
+    node = "lb" if memory else "cb[lane]"  # the FSM node: the code, or (code, memory)
     t(2, "block_codes(ld, sens, cb)",
       "for lane in range(m):  # records: a run of one code is counted once, when it ends",
-      "    if cb[lane] == prev[lane]:",
+      *(["    lb = cb[lane] * nmem + mem[lane]"] if memory else []),
+      f"    if {node} == prev[lane]:",
       "        run[lane] += 1",
       "    else:",
       "        p = prev[lane]",
       "        if run[lane] > 0:",
       "            full |= not count_pairs(pkeys, pcounts, (p << k_bits) | p, run[lane],",
       "                                    pair_shift)",
-      "        full |= not count_pairs(pkeys, pcounts, (p << k_bits) | cb[lane], 1, pair_shift)",
-      "        prev[lane] = cb[lane]",
+      f"        full |= not count_pairs(pkeys, pcounts, (p << k_bits) | {node}, 1, pair_shift)",
+      f"        prev[lane] = {node}",
       "        run[lane] = 0")
     _bins(t, 2)
     ef = [f"(S[{q}, lane] - g{q})" for q in range(d)]
@@ -667,8 +703,9 @@ def source_text(cls: type[CellModel], key: str, d: int, k: int, nsrc: int, npar:
             _rollout(t, d, k, nz, nsrc, npar, policy, noisy, has_noise, has_reading)
     _mig(t, d, k, npar, has_reading, has_jacobian)
     _state_codes(t, d, nsrc, npar, has_reading)
-    for noisy in (False, True):
-        _score(t, d, k, nz, nsrc, npar, noisy, has_noise, has_reading)
+    for memory in (False, True):
+        for noisy in (False, True):
+            _score(t, d, k, nz, nsrc, npar, noisy, has_noise, has_reading, memory)
     return t.text() + _lanes_text(cls, d, k, nsrc, npar)
 
 

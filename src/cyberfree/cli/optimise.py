@@ -43,18 +43,29 @@ weight_option = click.option("--weight", type=float, default=None, metavar="λ",
               metavar="FILE", help="Reference policy of the starting projection (.npz).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               metavar="DIR", help="Write the design's files and tables.json here.")
+@click.option("--memory-bits", "memory_bits", type=int, default=0, show_default=True,
+              metavar="B", help="Memory bits the design keeps between steps (0..2): a Mealy "
+                                "table over (region, memory state), optimised.")
 @scenario_option
 @json_option
 @user_errors
 def optimise_command(sensors, actuators, table_obj, weight, seed, exact, reference, out,
-                     scenario, as_json) -> None:
+                     memory_bits, scenario, as_json) -> None:
     """Optimise a design's region → mode table over closed-loop rollouts and build it."""
-    from ..explore.tables import optimise_design
+    from ..explore.tables import memory_out_supported, optimise_design
     from ..sensors import parse_sensors
+    from ..synthesis.memory_tables import check_memory_bits
     from ..synthesis.optimise import OptimiseError
     from .sensors import reference_or_none
 
     objective = table_objective_of(table_obj, weight)
+    try:
+        bits = check_memory_bits(memory_bits)
+    except OptimiseError as err:
+        raise InputError(str(err)) from None
+    if bits and out is not None and not memory_out_supported():
+        raise InputError("--out with --memory-bits > 0 needs the design builder for Mealy "
+                         "tables, which this version lacks; leave --out out")
     scn = load_scenario(scenario)
     parse_sensors(sensors, scn)
     if seed < 0:
@@ -63,12 +74,16 @@ def optimise_command(sensors, actuators, table_obj, weight, seed, exact, referen
     ref = reference_or_none(reference)
     try:
         res = optimise_design(scn, sensors, actuators, objective=objective, seed=seed,
-                              exact=True if exact else None, reference=ref, out=out)
+                              exact=True if exact else None, reference=ref, out=out,
+                              memory_bits=bits)
     except OptimiseError as err:
         raise InputError(str(err)) from None
     summary = res.summary()
     if as_json:
         dump(summary)
+        return
+    if bits:
+        _echo_memory(summary, out)
         return
     opt, proj = summary["optimisation"], summary["projected"]
     click.echo(f"sensors {', '.join(summary['sensors'])}: {summary['regions']} regions, "
@@ -79,5 +94,23 @@ def optimise_command(sensors, actuators, table_obj, weight, seed, exact, referen
     click.echo(f"projected: h = {proj['entropy_nats']:.4f} nats, KL = {proj['kl_nats']:.4f} "
                f"nats, J = {proj['mean_cost']:.2f}; {summary['front_tables']} tables on the "
                "(cost, KL) front")
+    if out is not None:
+        click.echo(f"wrote {out}")
+
+
+def _echo_memory(summary: dict, out: Path | None) -> None:
+    """The human lines of a Mealy design: its search, its scores beside the memoryless
+    optimum's, on the evaluation and the fresh starts."""
+    opt, plain = summary["optimisation"], summary["memoryless"]
+    click.echo(f"sensors {', '.join(summary['sensors'])}: {summary['regions']} regions x "
+               f"{summary['memory_states']} memory states, {opt['tables']:,} tables, "
+               f"{opt['method']} ({opt['tables_scored']:,} scored)")
+    for label, ev, fr in (
+            (f"{summary['memory_bits']}-bit ({opt['objective']})",
+             summary, summary["fresh"]),
+            ("memoryless", plain["evaluation"], plain["fresh"])):
+        click.echo(f"{label}: h = {ev['entropy_nats']:.4f} nats, KL = {ev['kl_nats']:.4f} "
+                   f"nats, J = {ev['mean_cost']:.2f}; fresh starts: KL = "
+                   f"{fr['kl_nats']:.4f} nats, J = {fr['mean_cost']:.2f}")
     if out is not None:
         click.echo(f"wrote {out}")

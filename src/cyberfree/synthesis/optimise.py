@@ -122,6 +122,9 @@ class OptimisedTable:
     objective: TableObjective
     seed: int | None = None
     restarts: int = 0
+    #: the local optimum reached from each origin (the start, then each restart); the
+    #: exact optimum alone when enumerated
+    candidates: tuple[np.ndarray, ...] = ()
 
     def record(self) -> dict:
         return {"objective": self.objective.kind, "weight": self.objective.weight,
@@ -198,12 +201,13 @@ def exact_optimum(scorer: Scorer, choices: Sequence[Sequence[int]], start: np.nd
     start = np.asarray(start, dtype=np.int64)
     tables, s = _scored_all(scorer, ch)
     k = _pick(objective.value(s.cost, s.kl), tables, start)
-    return _result(tables[k], s, k, objective, exact=True, scored=n, start=start)
+    return _result(tables[k], s, k, objective, exact=True, scored=n, start=start,
+                   candidates=(tables[k].copy(),))
 
 
 def _result(vector, s: TableScores, k: int, objective, *, exact, scored, start, seed=None,
-            restarts=0) -> OptimisedTable:
-    return OptimisedTable(vector=np.array(vector, dtype=np.int64),
+            restarts=0, candidates=()) -> OptimisedTable:
+    return OptimisedTable(vector=np.array(vector, dtype=np.int64), candidates=candidates,
                           value=float(objective.value(s.cost[k], s.kl[k])),
                           cost=float(s.cost[k]), kl=float(s.kl[k]),
                           entropy=float(s.entropy[k]), exact=exact, tables_scored=scored,
@@ -261,6 +265,7 @@ def local_search(scorer: Scorer, choices: Sequence[Sequence[int]], start: np.nda
     origins = [start] + [np.array([c[rng.integers(len(c))] for c in ch], dtype=np.int64)
                          for _ in range(restarts)]
     best_v, best_s = None, None
+    reached = []
     for origin in origins:
         v = origin.copy()
         s = memo(v[None, :])
@@ -276,10 +281,11 @@ def local_search(scorer: Scorer, choices: Sequence[Sequence[int]], start: np.nda
                 break
             v, val = nb[k], float(nval[k])
         s = memo(v[None, :])
+        reached.append(v.copy())
         if best_v is None or _better(val, v, best_s, best_v, objective, start):
             best_v, best_s = v, s
     return _result(best_v, best_s, 0, objective, exact=False, scored=len(memo.seen),
-                   start=start, seed=seed, restarts=restarts)
+                   start=start, seed=seed, restarts=restarts, candidates=tuple(reached))
 
 
 def _better(val: float, v: np.ndarray, best_s: TableScores, best_v: np.ndarray,

@@ -69,3 +69,89 @@ def test_batch_scorer_is_the_rollout_and_evaluate(cell, world, sensors, bits):
         ev = evaluate(scn, policy, reference=None, n=n, seed=seed)
         assert h == ev.entropy_nats
         assert ev.mean_cost == float(cost.mean())
+
+
+@pytest.fixture(scope="module")
+def reference():
+    from cyberfree.stages.sensors import default_reference
+
+    return default_reference(paper_scenario())
+
+
+@pytest.fixture(scope="module")
+def one_bit(tiny, reference):
+    """A 1-bit design of two sensors and actuators 1, 4 (6^8 Mealy tables: local search)."""
+    return optimise_design(tiny, "1/2,1/5", "1,4", objective=table_objective("cost"), seed=3,
+                           reference=reference, memory_bits=1, restarts=1)
+
+
+def test_zero_bits_is_the_memoryless_optimiser_and_its_lift(tiny, reference, one_bit):
+    """b = 0 is today's design; the memory search starts from exactly that optimum, and its
+    lift scores on the memory kernel as the built memoryless design on evaluate."""
+    plain = optimise_design(tiny, "1/2,1/5", "1,4", objective=table_objective("cost"),
+                            seed=3, reference=reference, bench=False, restarts=1)
+    s = plain.summary()
+    assert s["memory_bits"] == 0
+    mem = one_bit.summary()["memoryless"]
+    assert mem["table"] == s["table"]
+    assert mem["optimisation"] == {k: v for k, v in s["optimisation"].items()
+                                   if k not in ("tables", "optimisation_starts")}
+    for key in ("mean_cost", "kl_nats", "entropy_nats", "mean_final_distance"):
+        assert mem["evaluation"][key] == s[key], key
+
+
+def test_memory_cannot_do_worse_and_a_seed_repeats(tiny, reference, one_bit):
+    s = one_bit.summary()
+    opt = s["optimisation"]
+    assert s["memory_bits"] == 1 and s["memory_states"] == 2
+    assert opt["method"] == "local_search" and opt["tables"] == 6 ** 8
+    # the lifted memoryless optimum is the first start and a candidate
+    assert opt["value"] <= s["memoryless"]["optimisation"]["value"]
+    assert s["evaluation_value"] <= s["memoryless"]["evaluation_value"]
+    assert set(s["memory_table"]) == {str(c) for c in sensed_regions(
+        tiny, cf.parse_sensors("1/2,1/5", tiny)).codes}
+    assert all(len(rows) == 2 for rows in s["memory_table"].values())
+    # the design scores as the rollout of its MemoryPolicy on the evaluation starts
+    ev = evaluate(tiny, one_bit.policy, reference="mpc")
+    assert (ev.mean_cost, ev.kl_nats, ev.entropy_nats) == (
+        s["mean_cost"], s["kl_nats"], s["entropy_nats"])
+    again = optimise_design(tiny, "1/2,1/5", "1,4", objective=table_objective("cost"), seed=3,
+                            reference=reference, memory_bits=1, restarts=1).summary()
+    assert again == s
+
+
+def test_exact_memory_optimum(tiny, reference):
+    """Few enough Mealy tables (6^4) are all scored; the optimum is no worse than b = 0."""
+    res = optimise_design(tiny, "1/2", "1,4", objective=table_objective("cost+kl", 5.0),
+                          reference=reference, memory_bits=1, exact=True).summary()
+    assert res["optimisation"]["method"] == "exact"
+    assert res["optimisation"]["tables_scored"] == 6 ** 4
+    assert res["optimisation"]["value"] <= res["memoryless"]["optimisation"]["value"]
+
+
+def _run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+@pytest.mark.parametrize("bits", ["3", "-1"])
+def test_bad_memory_bits_is_one_line_and_exit_2(tmp_path, bits):
+    res = _run("design", "optimise", "--sensors", "low", "--memory-bits", bits,
+               "--out", tmp_path / "o")
+    assert res.exit_code == 2
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and "--memory-bits" in lines[0] and "0..2" in lines[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_memory_json(tiny, tmp_path):
+    from stores import write_inputs
+
+    files = write_inputs(tmp_path, tiny)
+    res = _run("design", "optimise", "--sensors", "1/2", "--actuators", "1,4",
+               "--memory-bits", "1", "--scenario", files / "small.toml", "--reference",
+               files / "policy.npz", "--json")
+    assert res.exit_code == 0, res.output
+    s = json.loads(res.output)
+    assert s["memory_bits"] == 1 and s["optimisation"]["method"] == "exact"
+    assert {"sensors", "regions", "table", "entropy_nats", "kl_nats", "mean_cost", "gates",
+            "optimisation", "projected", "memory_table", "fresh", "memoryless"} <= set(s)

@@ -41,8 +41,8 @@ def _random_vectors(codes, modes, bits, count, seed):
 @pytest.mark.parametrize("cell, world, sensors, bits", [
     ("paper", {}, "1/2,1/5", 1),
     ("paper", {"diffusion": 0.01, "sensor": 0.2}, "1/2,1/3,1/5", 2),
-    ("janus", {}, "1/2,1/3,1/5", 1),
-    ("janus", {"sensor": 0.2}, "1/2,1/5", 1),
+    ("janus", {"sensor": 0.2}, "1/2,1/3,1/5", 1),  # the swimmer's diffusions, receptor noise
+    ("janus", {"diffusion": 0.0, "rotation": 0.0}, "1/2,1/5", 1),  # quiet
 ])
 def test_batch_scorer_is_the_rollout_and_evaluate(cell, world, sensors, bits):
     """Per Mealy table, cost, final states and KL histogram equal cf.rollout's of the same

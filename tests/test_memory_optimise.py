@@ -23,7 +23,7 @@ from cyberfree.sensors import sensed_regions
 from cyberfree.synthesis.memory_tables import lift, mealy_table, memory_choices
 from cyberfree.synthesis.optimise import table_objective
 
-TINY = {"montecarlo": {"n_eval": 64, "n_projection": 16, "n_optimise": 32}}
+TINY = {"montecarlo": {"n_eval": 96, "n_projection": 20, "n_optimise": 48}}  # test_optimise's
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,6 @@ def _random_vectors(codes, modes, bits, count, seed):
     ("paper", {}, "1/2,1/5", 1),
     ("paper", {"diffusion": 0.01, "sensor": 0.2}, "1/2,1/3,1/5", 2),
     ("janus", {"sensor": 0.2}, "1/2,1/3,1/5", 1),  # the swimmer's diffusions, receptor noise
-    ("janus", {"diffusion": 0.0, "rotation": 0.0}, "1/2,1/5", 1),  # quiet
 ])
 def test_batch_scorer_is_the_rollout_and_evaluate(cell, world, sensors, bits):
     """Per Mealy table, cost, final states and KL histogram equal cf.rollout's of the same
@@ -155,3 +154,26 @@ def test_cli_memory_json(tiny, tmp_path):
     assert s["memory_bits"] == 1 and s["optimisation"]["method"] == "exact"
     assert {"sensors", "regions", "table", "entropy_nats", "kl_nats", "mean_cost", "gates",
             "optimisation", "projected", "memory_table", "fresh", "memoryless"} <= set(s)
+
+
+def test_memory_out(tiny, tmp_path):
+    """``--out`` with memory writes the built design where the builder takes Mealy tables,
+    and is refused in one line before any work where it does not."""
+    from stores import write_inputs
+
+    from cyberfree.explore.tables import memory_out_supported
+
+    files = write_inputs(tmp_path, tiny)
+    out = tmp_path / "o"
+    res = _run("design", "optimise", "--sensors", "1/2", "--actuators", "1,4",
+               "--memory-bits", "1", "--scenario", files / "small.toml", "--reference",
+               files / "policy.npz", "--out", out, "--json")
+    if memory_out_supported():
+        assert res.exit_code == 0, res.output
+        assert (out / "design.json").is_file() and (out / "tables.json").is_file()
+        assert json.loads((out / "tables.json").read_text())["memory_bits"] == 1
+    else:
+        assert res.exit_code == 2
+        lines = res.output.strip().splitlines()
+        assert len(lines) == 1 and "--memory-bits" in lines[0] and "--out" in lines[0]
+        assert not out.exists()

@@ -252,8 +252,9 @@ class MemoryDesign:
 
     def summary(self) -> dict:
         """The ``design optimise --memory-bits B --json`` contract: the memoryless command's
-        keys (``table`` null, the design is ``memory_table``; hardware keys null until
-        built), plus the memory, the memoryless optimum it started from and fresh scores."""
+        keys (``table``, ``logic`` and the gate counts null unless the design was built; the
+        design is ``memory_table``), plus the memory, the memoryless optimum it started
+        from and fresh scores."""
         t = self.tables
         ev = t["optimised"]["evaluation"]
         built = {} if self.design is None else self.design.summary()
@@ -261,7 +262,7 @@ class MemoryDesign:
                 "logic": None, "gates": None, "nor_gates": None, "logic_depth": None,
                 **{k: ev[k] for k in ("entropy_nats", "kl_nats", "mean_cost",
                                       "mean_final_distance")},
-                **{k: v for k, v in built.items() if k != "table"},
+                **built,
                 "memory_bits": self.memory_bits, "memory_states": 1 << self.memory_bits,
                 "memory_table": t["optimised"]["memory_table"],
                 "optimisation": t["optimised"]["optimisation"],

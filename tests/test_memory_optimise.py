@@ -90,7 +90,7 @@ def test_zero_bits_is_the_memoryless_optimiser_and_its_lift(tiny, reference, one
     plain = optimise_design(tiny, "1/2,1/5", "1,4", objective=table_objective("cost"),
                             seed=3, reference=reference, bench=False, restarts=1)
     s = plain.summary()
-    assert s["memory_bits"] == 0
+    assert "memory_bits" not in s  # memory keys only for designs with memory
     mem = one_bit.summary()["memoryless"]
     assert mem["table"] == s["table"]
     assert mem["optimisation"] == {k: v for k, v in s["optimisation"].items()

@@ -55,8 +55,7 @@ class OptimisedDesign:
     def summary(self) -> dict:
         """The ``design optimise --json`` contract: project-sensors' keys, plus the
         optimisation and the projected table's scores."""
-        return {**self.design.summary(), "memory_bits": 0,
-                "optimisation": dict(self.design.optimisation),
+        return {**self.design.summary(), "optimisation": dict(self.design.optimisation),
                 "projected": self.tables["projected"],
                 "front_tables": len(self.tables["front"]),
                 "files": {k: str(v) for k, v in self.files.items()}}

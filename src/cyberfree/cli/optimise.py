@@ -110,5 +110,7 @@ def _echo_memory(summary: dict, out: Path | None) -> None:
         click.echo(f"{label}: h = {ev['entropy_nats']:.4f} nats, KL = {ev['kl_nats']:.4f} "
                    f"nats, J = {ev['mean_cost']:.2f}; fresh starts: KL = "
                    f"{fr['kl_nats']:.4f} nats, J = {fr['mean_cost']:.2f}")
+    if summary["gates"] is not None:
+        click.echo(f"gates = {summary['gates']}, flip-flops = {summary['flip_flops']}")
     if out is not None:
         click.echo(f"wrote {out}")

@@ -256,9 +256,12 @@ class MemoryDesign:
         from and fresh scores."""
         t = self.tables
         ev = t["optimised"]["evaluation"]
-        built = {} if self.design is None else self.design.summary()
+        built = {} if self.design is None else {
+            **self.design.summary(),
+            "flip_flops": self.design.hardware_record().get("flip_flops")}
         return {"sensors": t["sensors"], "regions": t["regions"], "table": None,
                 "logic": None, "gates": None, "nor_gates": None, "logic_depth": None,
+                "flip_flops": None,
                 **{k: ev[k] for k in ("entropy_nats", "kl_nats", "mean_cost",
                                       "mean_final_distance")},
                 **built,

@@ -157,23 +157,16 @@ def test_cli_memory_json(tiny, tmp_path):
 
 
 def test_memory_out(tiny, tmp_path):
-    """``--out`` with memory writes the built design where the builder takes Mealy tables,
-    and is refused in one line before any work where it does not."""
+    """``--out`` with memory writes the built Mealy design and the search's record."""
     from stores import write_inputs
-
-    from cyberfree.explore.tables import memory_out_supported
 
     files = write_inputs(tmp_path, tiny)
     out = tmp_path / "o"
     res = _run("design", "optimise", "--sensors", "1/2", "--actuators", "1,4",
                "--memory-bits", "1", "--scenario", files / "small.toml", "--reference",
                files / "policy.npz", "--out", out, "--json")
-    if memory_out_supported():
-        assert res.exit_code == 0, res.output
-        assert (out / "design.json").is_file() and (out / "tables.json").is_file()
-        assert json.loads((out / "tables.json").read_text())["memory_bits"] == 1
-    else:
-        assert res.exit_code == 2
-        lines = res.output.strip().splitlines()
-        assert len(lines) == 1 and "--memory-bits" in lines[0] and "--out" in lines[0]
-        assert not out.exists()
+    assert res.exit_code == 0, res.output
+    assert (out / "design.json").is_file() and (out / "tables.json").is_file()
+    assert json.loads((out / "tables.json").read_text())["memory_bits"] == 1
+    s = json.loads(res.output)
+    assert 0 <= s["flip_flops"] <= 1 and s["gates"] is not None and s["memory_bits"] == 1

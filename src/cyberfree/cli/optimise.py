@@ -52,7 +52,7 @@ weight_option = click.option("--weight", type=float, default=None, metavar="λ",
 def optimise_command(sensors, actuators, table_obj, weight, seed, exact, reference, out,
                      memory_bits, scenario, as_json) -> None:
     """Optimise a design's region → mode table over closed-loop rollouts and build it."""
-    from ..explore.tables import check_memory_out, optimise_design
+    from ..explore.tables import optimise_design
     from ..sensors import parse_sensors
     from ..synthesis.memory_tables import check_memory_bits
     from ..synthesis.optimise import OptimiseError
@@ -61,7 +61,6 @@ def optimise_command(sensors, actuators, table_obj, weight, seed, exact, referen
     objective = table_objective_of(table_obj, weight)
     try:
         bits = check_memory_bits(memory_bits)
-        check_memory_out(bits, out)
     except OptimiseError as err:
         raise InputError(str(err)) from None
     scn = load_scenario(scenario)

@@ -38,7 +38,7 @@ from .score import SweepInputs, score_vectors, table_scorer
 from .space import design_space
 
 __all__ = ["OptimisedDesign", "MemoryDesign", "optimise_design", "optimise_memory_design",
-           "memory_out_supported", "check_memory_out", "TABLES_FILE"]
+           "TABLES_FILE"]
 
 TABLES_FILE = "tables.json"
 
@@ -286,23 +286,6 @@ def _scores(s) -> dict:
             "entropy_nats": s.entropy_nats, "mean_final_distance": s.mean_final_distance}
 
 
-def memory_out_supported() -> bool:
-    """Whether the design builder takes Mealy tables (``table_design(memory_bits=…)``)."""
-    import inspect
-
-    from ..stages.sensors import table_design
-
-    return "memory_bits" in inspect.signature(table_design).parameters
-
-
-def check_memory_out(memory_bits: int, out: str | Path | None) -> None:
-    """:class:`OptimiseError` for ``--out`` with memory where the builder lacks Mealy
-    tables (refused before any work)."""
-    if memory_bits and out is not None and not memory_out_supported():
-        raise OptimiseError("--out with --memory-bits > 0 needs the design builder for "
-                            "Mealy tables, which this version lacks; leave --out out")
-
-
 def optimise_memory_design(scn: Scenario, sensors: str | Sequence[str],
                            actuators: str | Sequence[int | str] | None = None, *,
                            memory_bits: int = 1, objective: TableObjective | None = None,
@@ -322,7 +305,6 @@ def optimise_memory_design(scn: Scenario, sensors: str | Sequence[str],
     bits = check_memory_bits(memory_bits)
     if bits == 0:
         raise OptimiseError("--memory-bits 0 is the memoryless design: use optimise_design")
-    check_memory_out(bits, out)
     objective = TableObjective() if objective is None else objective
     setup = _Setup.of(scn, sensors, actuators, reference, exact, limit, bits)
     comps, codes, inputs = setup.comps, setup.codes, setup.inputs

@@ -72,7 +72,7 @@ class _Bar:
 @click.option("--max-actuators", type=int, default=None, help="At most M actuators per design.")
 @click.option("--objectives", default="entropy,kl,cost", show_default=True,
               help="Objectives of the front, all minimised: entropy, kl, cost, final_distance, "
-                   "sensors, actuators, regions, parts.")
+                   "sensors, actuators, regions, parts, memory_bits, worst_failure.")
 @click.option("--workers", type=int, default=None,
               help="Local worker processes (default: one per core).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
@@ -92,25 +92,31 @@ class _Bar:
               metavar="projected|optimised",
               help="Each design's table: Algorithm 2's projection, or the table optimiser's "
                    "for --table-objective.")
+@click.option("--memory-bits", "memory_bits", default="0", show_default=True, metavar="LIST",
+              help="Memory bit counts, like 0,1,2: every design once per count; b > 0 are "
+                   "Mealy designs with optimised tables.")
 @table_objective_option
 @weight_option
 @json_option
 @user_errors
 def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuators, objectives,
                     workers, scheduler, reference, search, budget, search_seed, max_exhaustive,
-                    tables, table_obj, weight, as_json) -> None:
+                    tables, memory_bits, table_obj, weight, as_json) -> None:
     """Score every sensor x actuator design of a cell, store it, and rank its Pareto front."""
     from ..explore.engine import EngineError, EngineLost
+    from ..explore.space import parse_memory_bits
     from ..explore.store import StoreError
     from ..explore.sweep import explore
     from .sensors import reference_or_none
 
     if tables not in ("projected", "optimised"):
         raise InputError(f"--tables must be projected or optimised; got {tables!r}")
+    bits = parse_memory_bits(memory_bits)
     objective = None
     if table_obj is not None or weight is not None:
-        if tables != "optimised":
-            raise InputError("--table-objective and --weight are for --tables optimised")
+        if tables != "optimised" and not any(bits):
+            raise InputError("--table-objective and --weight are for --tables optimised or "
+                             "--memory-bits > 0")
         objective = table_objective_of(table_obj, weight)
     scn = load_scenario(scenario)
     if workers is not None and workers < 1:
@@ -125,7 +131,7 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
                              objectives=objectives, workers=workers, scheduler=scheduler,
                              reference=ref, progress=bar, search=search, budget=budget,
                              search_seed=search_seed, max_exhaustive=max_exhaustive,
-                             tables=tables, table_objective=objective)
+                             tables=tables, table_objective=objective, memory_bits=bits)
     except (StoreError, EngineError, EngineLost) as err:  # also a second writer, a lost engine
         raise InputError(str(err)) from None
     if as_json:
@@ -147,8 +153,9 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
 
 @click.command("export")
 @click.argument("store_dir", type=click.Path(path_type=Path))
-@click.option("--design", "design", required=True, metavar="SENSORS:ACTUATORS",
-              help="A stored design, like '1/2,1/5:1,2,4'.")
+@click.option("--design", "design", required=True, metavar="SENSORS:ACTUATORS[:BITS]",
+              help="A stored design, like '1/2,1/5:1,2,4', or with 1 memory bit "
+                   "'1/2,1/5:1,2,4:1'.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               metavar="DIR", help="Write the design's hardware exports here.")
 @json_option

@@ -6,7 +6,9 @@ and its self-checking bench, the pinned yosys's gate counts (generic, NOR/NOT, d
 the fabrication record and the bench verdict under iverilog, as
 :func:`cyberfree.stages.sensors.project_design` builds them. The circuit's outputs are the
 actuators the table uses; an actuator of the design that no region chooses would be a
-constant-0 enable with no gates (docs/explore.md).
+constant-0 enable with no gates (docs/explore.md). A Mealy design (b > 0 memory bits) is
+built with its state register (docs/method.md §9.6); its bench replays the table's own
+walks from reset (``cyberfree export`` of the design also replays recorded runs).
 """
 
 from __future__ import annotations
@@ -17,41 +19,51 @@ from typing import Any
 __all__ = ["build_chunk", "build_one"]
 
 
-def build_one(sensor_names: Sequence[str], table: Mapping[int, int]) -> dict[str, Any]:
-    """Logic, HDL and tool verdicts of one region table (code → mode); a design with more
-    sensors than the logic minimiser takes is recorded as not built, with the reason."""
+def build_one(sensor_names: Sequence[str], table: Mapping, memory_bits: int = 0
+              ) -> dict[str, Any]:
+    """Logic, HDL and tool verdicts of one region table (code → mode; with ``memory_bits``
+    b > 0 (code, memory) → (mode, next memory)); a design with more sensors than the logic
+    minimiser takes is recorded as not built, with the reason."""
     from ..hardware import (
         MAX_LOGIC_SENSORS,
         check_hardware,
         design_from_policy,
         fabrication_record,
+        mealy_design,
         testbench,
         to_verilog,
         to_verilog_case,
     )
 
     if len(sensor_names) > MAX_LOGIC_SENSORS:
-        return {"gates": None, "nor_gates": None, "logic_depth": None, "bench_passed": None,
+        return {"gates": None, "nor_gates": None, "logic_depth": None, "flip_flops": None,
+                "memory_bits": memory_bits, "bench_passed": None,
                 "logic": {}, "literals": None, "terms": None, "verilog": None,
                 "verilog_case": None, "testbench": None, "fabrication": None,
                 "not_built": f"{len(sensor_names)} sensors: the logic minimiser takes at most "
                              f"{MAX_LOGIC_SENSORS}"}
 
-    codes = sorted(int(c) for c in table)
-    modes = sorted({int(m) for m in table.values()} - {0})
-    logic = design_from_policy(list(sensor_names), codes, {int(c): int(m) for c, m in
-                                                          table.items()}, modes)
+    if memory_bits:
+        codes = sorted({int(c) for c, _ in table})
+        modes = sorted({int(v[0]) for v in table.values()} - {0})
+        logic = mealy_design(list(sensor_names), codes, dict(table), modes, memory_bits)
+    else:
+        codes = sorted(int(c) for c in table)
+        modes = sorted({int(m) for m in table.values()} - {0})
+        logic = design_from_policy(list(sensor_names), codes, {int(c): int(m) for c, m in
+                                                              table.items()}, modes)
     hw = check_hardware(logic, bench=True)
-    return {**hw.record(), "bench_passed": hw.bench_passed,
+    return {**hw.record(), "memory_bits": memory_bits, "bench_passed": hw.bench_passed,
             "logic": logic.expression_strings("sensors"),
             "literals": logic.n_literals, "terms": logic.n_terms,
             "verilog": to_verilog(logic), "verilog_case": to_verilog_case(logic),
             "testbench": testbench(logic), "fabrication": fabrication_record(logic, hw.stats)}
 
 
-def build_chunk(inputs: Any, items: Sequence[tuple[int, Mapping[int, int]]]
+def build_chunk(inputs: Any, items: Sequence[tuple[int, int, Mapping]]
                 ) -> list[dict[str, Any]]:
-    """:func:`build_one` for each ``(sensor mask, table)`` of a sweep's space."""
+    """:func:`build_one` for each ``(sensor mask, memory bits, table)`` of a sweep's
+    space."""
     space = inputs.space
-    return [build_one([c.name for c in space.sensors_of(s_mask)], table)
-            for s_mask, table in items]
+    return [build_one([c.name for c in space.sensors_of(s_mask)], table, bits)
+            for s_mask, bits, table in items]

@@ -15,8 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["OBJECTIVES", "parse_objectives", "front_columns", "Front", "pareto_front", "locate",
-           "REFERENCE_POINT"]
+           "REFERENCE_POINT", "PARTS"]
 
+#: a design's parts: its sensors, actuators and the flip-flops of its state register (one
+#: per memory bit)
+PARTS = "n_sensors + n_actuators + memory_bits"
 #: objective name → (store column or expression, label)
 OBJECTIVES: Mapping[str, tuple[str, str]] = {
     "entropy": ("entropy_nats", "h (nats)"),
@@ -26,8 +29,9 @@ OBJECTIVES: Mapping[str, tuple[str, str]] = {
     "sensors": ("n_sensors", "sensors"),
     "actuators": ("n_actuators", "actuators"),
     "regions": ("regions", "regions"),
-    "parts": ("n_sensors + n_actuators", "parts (sensors + actuators)"),
+    "parts": (PARTS, "parts (sensors + actuators + flip-flops)"),
     "worst_failure": ("worst_failure", "worst single-failure cost J"),
+    "memory_bits": ("memory_bits", "memory bits"),
 }
 DEFAULT_OBJECTIVES = ("entropy", "kl", "cost")
 #: the hypervolume's reference point in every normalised objective

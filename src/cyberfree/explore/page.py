@@ -18,7 +18,7 @@ import numpy as np
 
 from ..scenario import Scenario
 from ..sensors import region_map, sensed_regions
-from .front import OBJECTIVES, Front
+from .front import OBJECTIVES, PARTS, Front
 from .space import DesignSpace
 
 __all__ = ["write_page", "regions_svg", "regions_picture"]
@@ -75,17 +75,14 @@ def regions_svg(scn: Scenario, sensors, table: Mapping[int, int], width: int = 2
 
 
 def _column(cols: Mapping[str, np.ndarray], objective: str) -> np.ndarray:
-    key = OBJECTIVES[objective][0]
-    if key == "n_sensors + n_actuators":
-        return np.asarray(cols["n_sensors"] + cols["n_actuators"], dtype=float)
-    return np.asarray(cols[key], dtype=float)
+    return np.asarray(cols[OBJECTIVES[objective][0]], dtype=float)
 
 
 def _baseline_value(rec: Mapping, objective: str) -> float | None:
     key = OBJECTIVES[objective][0]
-    if key == "n_sensors + n_actuators":
+    if key == PARTS:
         a, b = rec.get("n_sensors"), rec.get("n_actuators")
-        return None if a is None or b is None else float(a + b)
+        return None if a is None or b is None else float(a + b + rec.get("memory_bits", 0))
     v = rec.get(key)
     return None if v is None else float(v)
 

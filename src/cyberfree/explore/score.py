@@ -22,7 +22,14 @@ from ..policies import RasterPolicy, mode_actuators
 from ..scenario import Scenario
 from ..sensors import Comparator, sensed_regions, sensor_pairs
 from ..simulate import initial_conditions
-from ..synthesis.memory_tables import mealy_table, split
+from ..synthesis.memory_tables import (
+    lift,
+    mealy_table,
+    mealy_vector,
+    memory_choices,
+    split,
+    table_json,
+)
 from ..synthesis.optimise import (
     RESTARTS,
     TableMemo,
@@ -247,18 +254,22 @@ def table_scorer(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.n
     return score
 
 
-def design_seed(seed: int, design_id: int) -> int:
-    """The local search's seed for one design: the run's seed mixed with the design's id,
-    so a design's table does not depend on which chunk or worker optimised it."""
-    return int(np.random.SeedSequence([int(seed), int(design_id)]).generate_state(1)[0])
+def design_seed(seed: int, design_id: int, memory_bits: int = 0) -> int:
+    """The local search's seed for one design: the run's seed mixed with the design's id
+    (without a memory axis's bits) and, for b > 0, its bit count, so a design's table does
+    not depend on which chunk or worker optimised it, nor on the store's memory axis."""
+    key = [int(seed), int(design_id)] + ([int(memory_bits)] if memory_bits else [])
+    return int(np.random.SeedSequence(key).generate_state(1)[0])
 
 
 def optimise_sensor_set(inputs: SweepInputs, s_mask: int, sensors: Sequence[Comparator],
                         codes: np.ndarray, vectors: Sequence[np.ndarray],
-                        which: dict[int, int]):
+                        which: dict[int, int], memory_bits: int = 0):
     """Every actuator subset's table of one sensor set optimised for the inputs' table
-    objective on the optimisation starts, from its projected table. Tables scored for one
-    subset are remembered for the next (a table's score does not depend on the subset).
+    objective on the optimisation starts, from its projected table (with ``memory_bits``
+    b > 0: Mealy tables with 2^b states, from the given memoryless tables lifted, seeded
+    random tables the restarts; docs/explore.md §12). Tables scored for one subset are
+    remembered for the next (a table's score does not depend on the subset).
 
     Returns the distinct optimised vectors, actuator mask → index, and per index the
     optimisation-start (cost, KL) of that vector.
@@ -267,16 +278,22 @@ def optimise_sensor_set(inputs: SweepInputs, s_mask: int, sensors: Sequence[Comp
     ideal = inputs.optimise_ideal
     if ideal is None:
         raise ValueError("optimised tables need inputs.optimise_ideal")
-    memo = TableMemo(table_scorer(inputs, sensors, codes, inputs.optimise_starts, ideal))
+    memo = TableMemo(table_scorer(inputs, sensors, codes, inputs.optimise_starts, ideal,
+                                  memory_bits))
     out: list[np.ndarray] = []
     opt_scores: list[tuple[float, float]] = []
     index: dict[bytes, int] = {}
     new_which: dict[int, int] = {}
+    n_act = len(space.actuators)
     for a_mask, t in which.items():
         modes = space.modes_of(a_mask)
-        res = optimise_table(memo, [modes] * len(codes), vectors[t], inputs.objective,
-                             seed=design_seed(inputs.search_seed,
-                                              space.design_id(s_mask, a_mask)),
+        choices: list = [modes] * len(codes)
+        start = vectors[t]
+        if memory_bits:
+            choices, start = memory_choices(choices, memory_bits), lift(start, memory_bits)
+        res = optimise_table(memo, choices, start, inputs.objective,
+                             seed=design_seed(inputs.search_seed, s_mask << n_act | a_mask,
+                                              memory_bits),
                              restarts=inputs.restarts)
         key = res.vector.tobytes()
         if key not in index:
@@ -287,60 +304,72 @@ def optimise_sensor_set(inputs: SweepInputs, s_mask: int, sensors: Sequence[Comp
     return out, new_which, opt_scores
 
 
-def rescore_chunk(inputs: SweepInputs, items: Sequence[tuple[int, Sequence[dict]]]
+def rescore_chunk(inputs: SweepInputs, items: Sequence[tuple[int, int, Sequence[dict]]]
                   ) -> list[list[ScoredTable]]:
-    """Score given tables ``(sensor mask, [code → mode, …])`` on the inputs' starts (the
-    front's re-scoring on a fresh seed)."""
+    """Score given tables ``(sensor mask, memory bits, [table, …])`` on the inputs' starts
+    (the front's re-scoring on a fresh seed); a table maps code → mode, or with b > 0
+    memory bits (code, memory) → (mode, next memory)."""
     starts = inputs.starts
     out = []
-    for s_mask, tables in items:
+    for s_mask, bits, tables in items:
         sensors = inputs.space.sensors_of(s_mask)
-        codes = np.array(sorted(tables[0]), dtype=np.int64)
-        vectors = [np.array([t[int(c)] for c in codes], dtype=np.int64) for t in tables]
-        out.append(score_vectors(inputs, sensors, codes, vectors, starts))
+        codes = np.array(sorted({c[0] if bits else c for c in tables[0]}), dtype=np.int64)
+        vectors = [mealy_vector(codes, t, bits) if bits else
+                   np.array([t[int(c)] for c in codes], dtype=np.int64) for t in tables]
+        out.append(score_vectors(inputs, sensors, codes, vectors, starts, memory_bits=bits))
     return out
 
 
-def score_chunk(inputs: SweepInputs, sensor_masks: Sequence[int]) -> list[tuple]:
-    """Score every design of the given sensor sets: rows in the order of the store's
-    :data:`~cyberfree.explore.store.ROW_FIELDS`."""
+def score_chunk(inputs: SweepInputs, keys: Sequence[int]) -> list[tuple]:
+    """Score every design of the given tasks (sensor sets, or in a space with a memory axis
+    (sensor set, bit count) keys): rows in the order of the store's
+    :data:`~cyberfree.explore.store.ROW_FIELDS`.
+
+    A task with b > 0 memory bits optimises each actuator subset's Mealy table from its
+    memoryless optimum lifted (the memoryless table optimised from the projected one, as
+    ``--tables optimised`` makes it, whatever the sweep's ``--tables``)."""
     import json
 
     space = inputs.space
     starts = inputs.starts
     rows = []
-    for s_mask in sensor_masks:
+    for key in keys:
+        s_mask, bits = space.split_task(key)
         sensors = space.sensors_of(s_mask)
         codes, vectors, which = project_sensor_set(inputs, sensors)
         opt: list[tuple[float | None, float | None]] = [(None, None)] * len(vectors)
-        if inputs.tables == "optimised":
+        if inputs.tables == "optimised" or bits:
             vectors, which, opt = optimise_sensor_set(inputs, s_mask, sensors, codes,
                                                       vectors, which)
-        scored = score_vectors(inputs, sensors, codes, vectors, starts)
-        broken = _failure_costs(inputs, sensors, codes, vectors, starts) \
+        if bits:
+            vectors, which, opt = optimise_sensor_set(inputs, s_mask, sensors, codes,
+                                                      vectors, which, bits)
+        scored = score_vectors(inputs, sensors, codes, vectors, starts, memory_bits=bits)
+        broken = _failure_costs(inputs, sensors, codes, vectors, starts, bits) \
             if inputs.failures else None
         names = ",".join(c.name for c in sensors)
-        texts = [json.dumps({str(c): m for c, m in s.table.items()}) for s in scored]
+        texts = [json.dumps(table_json(s.table, bits) if bits else
+                            {str(c): m for c, m in s.table.items()}) for s in scored]
         for a_mask, t in which.items():
             s = scored[t]
             acts = space.actuators_of(a_mask)
             worst = None if broken is None else max(
                 broken.get((t, a), s.mean_cost) for a in acts)
-            rows.append((space.design_id(s_mask, a_mask), names, ",".join(map(str, acts)),
-                         len(sensors), len(acts), len(codes), s.entropy_nats, s.kl_nats,
-                         s.mean_cost, s.mean_cost_se, s.mean_final_distance, texts[t], worst,
-                         *opt[t]))
+            rows.append((space.design_id(s_mask, a_mask, bits), names,
+                         ",".join(map(str, acts)), len(sensors), len(acts), len(codes),
+                         s.entropy_nats, s.kl_nats, s.mean_cost, s.mean_cost_se,
+                         s.mean_final_distance, texts[t], worst, *opt[t], bits))
     return rows
 
 
 def _failure_costs(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
-                   vectors: Sequence[np.ndarray], starts: np.ndarray
+                   vectors: Sequence[np.ndarray], starts: np.ndarray, memory_bits: int = 0
                    ) -> dict[tuple[int, int], float]:
     """(table index, actuator) → mean cost with that actuator broken, for every actuator a
     table uses (the actuators of its modes), as the model's world applies a failure
     (``noise.fail``, the model's ``broken_rows``): a broken source of the paper's cell exerts
     no force, a Janus swimmer without torque still runs when told to turn. Each table is
-    scored once per actuator its modes use."""
+    scored once per actuator its modes use (a Mealy table's modes: its values >> b)."""
     from dataclasses import replace
 
     from ..noise import noise_of, with_noise
@@ -351,10 +380,11 @@ def _failure_costs(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np
     out: dict[tuple[int, int], float] = {}
     for a in inputs.space.actuators:
         using = [t for t, vec in enumerate(vectors)
-                 if any(a in uses[m] for m in set(vec.tolist()))]
+                 if any(a in uses[m] for m in set((vec >> memory_bits).tolist()))]
         if not using:
             continue
         broken = replace(inputs, scenario=with_noise(scn, fail=sorted({*fail, a})))
-        scored = score_vectors(broken, sensors, codes, [vectors[t] for t in using], starts)
+        scored = score_vectors(broken, sensors, codes, [vectors[t] for t in using], starts,
+                               memory_bits=memory_bits)
         out.update({(t, a): s.mean_cost for t, s in zip(using, scored, strict=True)})
     return out

@@ -6,7 +6,9 @@ design. pymoo's NSGA-II (NSGA-III for more than three fitness objectives) runs t
 ask/tell interface in the driver; each generation is scored on the same Dask engine into
 the same ``designs.sqlite``. A sensor set the store already holds is read, not re-scored,
 so a killed search resumes by replaying the same generations from its store
-(docs/explore.md §8).
+(docs/explore.md §8). In a space with a memory axis the bit count is one more decision
+variable: the genotype adds the bits of an index into the space's bit counts, and an
+individual is one (sensor set, bit count) task (docs/explore.md §12).
 """
 
 from __future__ import annotations
@@ -36,9 +38,30 @@ def population_size(space: DesignSpace) -> int:
     return max(8, len(space.sensors))
 
 
+def _memory_genes(space: DesignSpace) -> int:
+    """Genes that pick a bit count: the bits of an index into ``space.memory_bits``."""
+    return (len(space.memory_bits) - 1).bit_length()
+
+
+def _decode(space: DesignSpace, x: np.ndarray) -> int:
+    """The task key of a genotype: sensor bits, then the bit-count index (past the last
+    count: the last)."""
+    n = len(space.sensors)
+    k = min(_mask(x[n:]), len(space.memory_bits) - 1)
+    return space.task_key(_mask(x[:n]), space.memory_bits[k])
+
+
+def _encode(space: DesignSpace, key: int) -> list[bool]:
+    s_mask, bits = space.split_task(key)
+    k = space.memory_bits.index(bits)
+    return [bool(s_mask >> j & 1) for j in range(len(space.sensors))] + \
+        [bool(k >> j & 1) for j in range(_memory_genes(space))]
+
+
 def set_fitness(values: np.ndarray, n_sensors: int, objectives: Sequence[str]) -> np.ndarray:
     """A sensor set's fitness from its designs' objective values (rows): per objective the
-    best of its designs, size objectives replaced by the set's number of sensors (once)."""
+    best of its designs, size objectives replaced by the set's number of sensors (once; with
+    memory, the sensors plus the bits, the size the genotype decides)."""
     out = []
     size_done = False
     for j, o in enumerate(objectives):
@@ -54,11 +77,12 @@ def set_fitness(values: np.ndarray, n_sensors: int, objectives: Sequence[str]) -
 
 
 def check_search(space: DesignSpace, algorithm: str, budget: int | None) -> int:
-    """Validate the search options; return the sensor sets the budget allows."""
+    """Validate the search options; return the tasks (sensor sets, at one bit count each)
+    the budget allows."""
     if algorithm not in ALGORITHMS:
         raise SensorError(f"--search: unknown algorithm {algorithm!r}; choose from "
                           f"{', '.join(ALGORITHMS)}")
-    per_set = len(space.actuator_masks())
+    per_set = space.designs_per_task
     generation = population_size(space) * per_set
     if budget is None:
         raise SensorError("--search needs --budget N (designs to store)")
@@ -66,7 +90,7 @@ def check_search(space: DesignSpace, algorithm: str, budget: int | None) -> int:
         raise SensorError(f"--budget must cover at least one generation: "
                           f"{population_size(space)} sensor sets x {per_set} designs = "
                           f"{generation} designs; got {budget}")
-    return min(budget // per_set, space.n_sensor_sets)
+    return min(budget // per_set, space.n_sensor_sets * len(space.memory_bits))
 
 
 def _algorithm(name: str, n_var: int, n_obj: int, pop: int, seed: int):
@@ -105,11 +129,12 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
     from .engine import run_tasks
 
     n_sets = check_search(space, algorithm, budget)
-    per_set = len(space.actuator_masks())
-    n_var = len(space.sensors)
+    per_set = space.designs_per_task
+    n_sensors = len(space.sensors)
+    n_var = n_sensors + _memory_genes(space)
     pop = population_size(space)
     rng = np.random.default_rng(seed)
-    names = ["id", *front_columns(objectives), "n_sensors"]
+    names = ["id", *front_columns(objectives), "n_sensors", "memory_bits"]
     visited: list[int] = []
     seen: set[int] = set()
     history: list[dict] = []
@@ -126,18 +151,21 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
             scored_now += len(todo) * per_set
         fit = []
         for m in masks:
-            lo, hi = space.design_id(m, 0), space.design_id(m + 1, 0)
-            cols = store.columns(names, where=f"WHERE id >= {lo} AND id < {hi}")
+            s_mask, bits = space.split_task(m)
+            lo, hi = space.design_id(s_mask, 0), space.design_id(s_mask + 1, 0)
+            cols = store.columns(names, where=f"WHERE id >= {lo} AND id < {hi} "
+                                              f"AND memory_bits = {bits}")
             vals = np.column_stack([np.asarray(cols[c], dtype=float)
                                     for c in front_columns(objectives)])
-            fit.append(set_fitness(vals, bin(m).count("1"), objectives))
+            fit.append(set_fitness(vals, bin(s_mask).count("1") + bits, objectives))
         return np.asarray(fit)
 
     def record(new: list[int]) -> None:
-        ids = np.concatenate([np.arange(space.design_id(m, 1), space.design_id(m + 1, 0))
-                              for m in visited])
+        ids = np.array([i for m in visited for i in space.task_ids(m)], dtype=np.int64)
         history.append({"generation": len(history), "designs": len(visited) * per_set,
-                        "ids": ids, "sets": list(visited[len(visited) - len(new):])})
+                        "ids": ids, "sets": [space.split_task(m)[0] for m in new],
+                        **({"memory_bits": [space.split_task(m)[1] for m in new]}
+                           if space.has_memory else {})})
         if progress:
             cols = store.columns(names)
             keep = np.isin(cols["id"], ids)
@@ -148,14 +176,16 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
             progress("generations", len(visited) * per_set, n_sets * per_set,
                      f"hypervolume {hv:.4f} (of its own front)")
 
-    # generation 0: every singleton, then random small sets up to the population size
-    first = [1 << k for k in range(n_var)]
+    # generation 0: every singleton (with memory: the k-th at the (k mod count)-th bit
+    # count), then random small sets up to the population size
+    bit_counts = space.memory_bits
+    first = [space.task_key(1 << k, bit_counts[k % len(bit_counts)]) for k in range(n_sensors)]
     while len(first) < pop:
         x = rng.random(n_var) < rng.choice([0.15, 0.3, 0.5])
-        if x.any() and _mask(x) not in first:
-            first.append(_mask(x))
-    first = first[:max(pop, n_var)][:n_sets]
-    X = np.array([[bool(m >> k & 1) for k in range(n_var)] for m in first])
+        if x[:n_sensors].any() and _decode(space, x) not in first:
+            first.append(_decode(space, x))
+    first = first[:max(pop, n_sensors)][:n_sets]
+    X = np.array([_encode(space, m) for m in first])
     F = evaluate(first)
     visited.extend(first)
     seen.update(first)
@@ -169,12 +199,12 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
         masks = []
         for x in X:  # a child seen before teaches nothing: mutate it until it is new
             for _ in range(4 * n_var):
-                m = _mask(x)
-                if m and m not in seen and m not in masks:
+                m = _decode(space, x)
+                if x[:n_sensors].any() and m not in seen and m not in masks:
                     break
                 x[rng.integers(n_var)] ^= True
-            m = _mask(x)
-            if m and m not in seen and m not in masks:
+            m = _decode(space, x)
+            if x[:n_sensors].any() and m not in seen and m not in masks:
                 masks.append(m)
         masks = masks[:n_sets - len(visited)]
         if not masks:
@@ -183,8 +213,7 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
         visited.extend(masks)
         seen.update(masks)
         record(masks)
-        off = Population.new("X", np.array([[bool(m >> k & 1) for k in range(n_var)]
-                                            for m in masks]))
+        off = Population.new("X", np.array([_encode(space, m) for m in masks]))
         off.set("F", F)
         algo.tell(infills=off)
     return history, scored_now
@@ -193,7 +222,7 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
 def hypervolume_history(history: list[dict], front: Front) -> list[dict]:
     """Hypervolume of the designs visited after each generation, normalised as the final
     front is (its ideal 0, nadir 1, reference point 1.1), and the sensor sets (masks over
-    the library) each generation added."""
+    the library) each generation added (with memory: and their bit counts)."""
     import moocore
 
     from .front import REFERENCE_POINT
@@ -207,6 +236,7 @@ def hypervolume_history(history: list[dict], front: Front) -> list[dict]:
         pts = pts[np.all(pts < REFERENCE_POINT, axis=1)]
         hv = float(moocore.hypervolume(pts, ref=ref)) if len(pts) else 0.0
         out.append({"generation": h["generation"], "designs": h["designs"],
-                    "hypervolume": hv, "sensor_sets": [int(m) for m in h["sets"]]})
+                    "hypervolume": hv, "sensor_sets": [int(m) for m in h["sets"]],
+                    **({"memory_bits": h["memory_bits"]} if "memory_bits" in h else {})})
     return out
 

@@ -9,7 +9,9 @@ actuators (``cell_model.mode_uses``) are all in the subset: for the paper's cell
 uses actuator i, for the Janus swimmer ``run`` needs propulsion and ``left``/``right``
 propulsion and torque. Its id packs both subsets as bit masks over the two libraries,
 ``id = sensor_mask << n_actuators | actuator_mask``, so ids are stable for a given pair
-of libraries and sort sensor set by sensor set (docs/explore.md).
+of libraries and sort sensor set by sensor set (docs/explore.md). A space with a memory
+axis (bit counts other than just 0) holds every design once per bit count b, with
+``id = (sensor_mask << n_actuators | actuator_mask) << 2 | b`` (docs/explore.md §12).
 """
 
 from __future__ import annotations
@@ -21,7 +23,10 @@ from ..code_index import MAX_PAIR_SENSORS
 from ..scenario import Scenario
 from ..sensors import Comparator, SensorError, equivalence_classes
 
-__all__ = ["DesignSpace", "design_space", "parse_design"]
+__all__ = ["DesignSpace", "design_space", "parse_design", "parse_memory_bits", "MEMORY_ID_BITS"]
+
+#: bits of a design id that hold its memory bit count (in a space with a memory axis)
+MEMORY_ID_BITS = 2
 
 
 def _popcount(mask: int) -> int:
@@ -40,6 +45,13 @@ class DesignSpace:
     max_actuators: int
     actuator_names: tuple[str, ...]
     mode_uses: tuple[frozenset[int], ...]
+    #: the memory bit counts each (sensor set, actuator subset) is designed with, ascending
+    memory_bits: tuple[int, ...] = (0,)
+
+    @property
+    def has_memory(self) -> bool:
+        """Whether the space has a memory axis (its ids then carry the bit count)."""
+        return self.memory_bits != (0,)
 
     @property
     def sensor_names(self) -> tuple[str, ...]:
@@ -57,14 +69,47 @@ class DesignSpace:
 
     @property
     def size(self) -> int:
-        return len(self.sensor_masks()) * len(self.actuator_masks())
+        return len(self.sensor_masks()) * len(self.actuator_masks()) * len(self.memory_bits)
 
-    def design_id(self, sensor_mask: int, actuator_mask: int) -> int:
-        return (sensor_mask << len(self.actuators)) | actuator_mask
+    def design_id(self, sensor_mask: int, actuator_mask: int, memory_bits: int = 0) -> int:
+        base = (sensor_mask << len(self.actuators)) | actuator_mask
+        return (base << MEMORY_ID_BITS) | memory_bits if self.has_memory else base
 
     def split_id(self, design_id: int) -> tuple[int, int]:
+        """(sensor mask, actuator mask) of a design id (its bit count: :meth:`bits_of`)."""
         n = len(self.actuators)
-        return design_id >> n, design_id & ((1 << n) - 1)
+        base = design_id >> MEMORY_ID_BITS if self.has_memory else design_id
+        return base >> n, base & ((1 << n) - 1)
+
+    def bits_of(self, design_id: int) -> int:
+        """The memory bits of a design id (0 in a space without a memory axis)."""
+        return design_id & ((1 << MEMORY_ID_BITS) - 1) if self.has_memory else 0
+
+    # -- tasks: a unit of scoring is one sensor set at one bit count --------------------
+    def task_key(self, sensor_mask: int, memory_bits: int = 0) -> int:
+        """The store's key of (sensor set, bit count): the sensor mask itself without a
+        memory axis, ``sensor_mask << 2 | b`` with one."""
+        return (sensor_mask << MEMORY_ID_BITS) | memory_bits if self.has_memory \
+            else sensor_mask
+
+    def split_task(self, key: int) -> tuple[int, int]:
+        """(sensor mask, memory bits) of a task key."""
+        if not self.has_memory:
+            return key, 0
+        return key >> MEMORY_ID_BITS, key & ((1 << MEMORY_ID_BITS) - 1)
+
+    def task_keys(self) -> list[int]:
+        """Every task of the space, sensor set by sensor set, bit counts ascending."""
+        return [self.task_key(m, b) for m in self.sensor_masks() for b in self.memory_bits]
+
+    def task_ids(self, key: int) -> list[int]:
+        """The design ids a task scores: its sensor set's actuator subsets at its bit count."""
+        s, b = self.split_task(key)
+        return [self.design_id(s, a, b) for a in self.actuator_masks()]
+
+    @property
+    def designs_per_task(self) -> int:
+        return len(self.actuator_masks())
 
     def sensors_of(self, mask: int) -> tuple[Comparator, ...]:
         return tuple(c for k, c in enumerate(self.sensors) if mask >> k & 1)
@@ -83,10 +128,12 @@ class DesignSpace:
         return self.modes_of((1 << len(self.actuators)) - 1)
 
     def label(self, design_id: int) -> str:
-        """``"1/2,1/5:1,2,4"``: the design's sensors and actuators, library order."""
+        """``"1/2,1/5:1,2,4"``: the design's sensors and actuators, library order; a design
+        with b > 0 memory bits adds them, ``"1/2,1/5:1,2,4:1"``."""
         s, a = self.split_id(design_id)
+        b = self.bits_of(design_id)
         return (",".join(c.name for c in self.sensors_of(s)) + ":"
-                + ",".join(map(str, self.actuators_of(a))))
+                + ",".join(map(str, self.actuators_of(a))) + (f":{b}" if b else ""))
 
     @property
     def n_sensor_sets(self) -> int:
@@ -160,11 +207,12 @@ def _actuator_library(scn: Scenario, spec: str | Sequence[int | str] | None
 
 def design_space(scn: Scenario, sensors: str | Sequence[str] | None = None,
                  actuators: str | Sequence[int | str] | None = None, *,
-                 max_sensors: int | None = None, max_actuators: int | None = None
-                 ) -> DesignSpace:
+                 max_sensors: int | None = None, max_actuators: int | None = None,
+                 memory_bits: str | int | Sequence[int] | None = None) -> DesignSpace:
     """The design space of ``scn``: validated libraries (default: all distinct comparators,
-    all of the cell model's actuators, by id or name) and optional bounds on the number of
-    sensors and actuators of a design."""
+    all of the cell model's actuators, by id or name), optional bounds on the number of
+    sensors and actuators of a design, and its memory bit counts (default 0 alone)."""
+    bits = parse_memory_bits(memory_bits)
     lib_s = _sensor_library(scn, sensors)
     lib_a = _actuator_library(scn, actuators)
     for name, value in (("--max-sensors", max_sensors), ("--max-actuators", max_actuators)):
@@ -180,14 +228,50 @@ def design_space(scn: Scenario, sensors: str | Sequence[str] | None = None,
     return DesignSpace(lib_s, lib_a, most,
                        len(lib_a) if max_actuators is None else min(max_actuators, len(lib_a)),
                        tuple(cell.actuator_labels(scn)),
-                       tuple(frozenset(u) for u in cell.mode_uses(scn)))
+                       tuple(frozenset(u) for u in cell.mode_uses(scn)), bits)
+
+
+def parse_memory_bits(spec: str | int | Sequence[int] | None) -> tuple[int, ...]:
+    """The validated, ascending bit counts of ``--memory-bits`` (``"0,1,2"``; default 0);
+    :class:`SensorError` naming it and its rule otherwise."""
+    from ..policies import MAX_MEMORY_BITS
+
+    rule = (f"--memory-bits must list distinct bit counts in 0..{MAX_MEMORY_BITS}, like "
+            "0,1")
+    if spec is None:
+        return (0,)
+    if isinstance(spec, bool):
+        raise SensorError(f"{rule}; got {spec!r}")
+    items = [spec] if isinstance(spec, int) else \
+        spec.split(",") if isinstance(spec, str) else list(spec)
+    out = []
+    for item in items:
+        text = str(item).strip()
+        if isinstance(item, bool) or not text.isdigit() or int(text) > MAX_MEMORY_BITS:
+            raise SensorError(f"{rule}; got {spec!r}")
+        out.append(int(text))
+    if not out or len(set(out)) != len(out):
+        raise SensorError(f"{rule}; got {spec!r}")
+    return tuple(sorted(out))
 
 
 def parse_design(space: DesignSpace, text: str) -> int:
-    """The id of a design written ``"1/2,1/5:1,2,4"`` (sensors : actuators)."""
-    if text.count(":") != 1:
-        raise SensorError(f"--design must be SENSORS:ACTUATORS like '1/2,1/5:1,2,4'; got {text!r}")
-    s_text, a_text = (p.strip() for p in text.split(":"))
+    """The id of a design written ``"1/2,1/5:1,2,4"`` (sensors : actuators), or
+    ``"1/2,1/5:1,2,4:1"`` (: memory bits, in a store with a memory axis)."""
+    if text.count(":") not in (1, 2):
+        raise SensorError("--design must be SENSORS:ACTUATORS[:BITS] like '1/2,1/5:1,2,4' or "
+                          f"'1/2,1/5:1,2,4:1'; got {text!r}")
+    s_text, a_text, *b_text = (p.strip() for p in text.split(":"))
+    bits = 0
+    if b_text:
+        if not b_text[0].isdigit() or int(b_text[0]) not in space.memory_bits:
+            raise SensorError(f"--design: memory bits {b_text[0]!r} are not in the store's "
+                              f"bit counts ({', '.join(map(str, space.memory_bits))})")
+        bits = int(b_text[0])
+    elif 0 not in space.memory_bits:
+        raise SensorError(f"--design: this store holds designs with "
+                          f"{', '.join(map(str, space.memory_bits))} memory bits; give them "
+                          f"as a third field, like {text}:{space.memory_bits[0]}")
     names = [s.strip() for s in s_text.split(",") if s.strip()]
     acts = [a.strip() for a in a_text.split(",") if a.strip()]
     if not names or not acts:
@@ -208,4 +292,4 @@ def parse_design(space: DesignSpace, text: str) -> int:
             raise SensorError(f"--design: actuator {a!r} is not in the store's library "
                               f"({', '.join(map(str, space.actuators))})")
         a_mask |= 1 << a_index[a_id]
-    return space.design_id(s_mask, a_mask)
+    return space.design_id(s_mask, a_mask, bits)

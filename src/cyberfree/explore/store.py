@@ -63,15 +63,18 @@ DESIGN_COLUMNS = {
     "worst_failure": "REAL",  # highest mean cost over single-actuator failures (when asked)
     "optimise_mean_cost": "REAL",  # optimised tables: J on the optimisation starts
     "optimise_kl_nats": "REAL",  # and KL there (NULL for projected tables)
+    "memory_bits": "INTEGER NOT NULL DEFAULT 0",  # b of a Mealy design (part of its id)
+    "flip_flops": "INTEGER",  # the state register's flip-flops, from yosys (when built)
 }
 #: the columns a scored design's row fills, in the order the scoring returns them
 ROW_FIELDS = ("id", "sensors", "actuators", "n_sensors", "n_actuators", "regions",
               "entropy_nats", "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance",
-              "table_json", "worst_failure", "optimise_mean_cost", "optimise_kl_nats")
+              "table_json", "worst_failure", "optimise_mean_cost", "optimise_kl_nats",
+              "memory_bits")
 
 
 #: identity keys a store of an earlier version lacks, and the value it had
-IDENTITY_DEFAULTS: dict[str, Any] = {"tables": "projected"}
+IDENTITY_DEFAULTS: dict[str, Any] = {"tables": "projected", "memory_bits": [0]}
 
 
 class StoreError(ValueError):
@@ -192,7 +195,7 @@ class Store:
         keys = json.loads(stored.get("identity", "[]"))
         for key in [*keys, *(k for k in identity if k not in keys)]:
             old = json.loads(stored[key]) if key in stored else IDENTITY_DEFAULTS.get(key)
-            new = identity.get(key)
+            new = identity.get(key, IDENTITY_DEFAULTS.get(key))
             if old != new:
                 raise StoreError(f"{path.parent}: this store holds another sweep ({key}: stored "
                                  f"{json.dumps(old)}, asked {json.dumps(new)}); give another "
@@ -200,7 +203,8 @@ class Store:
 
     # -- writing ----------------------------------------------------------------------
     def done_sets(self) -> set[int]:
-        """Sensor masks whose designs are all stored."""
+        """Tasks whose designs are all stored: sensor masks, or in a store with a memory
+        axis (sensor mask, bit count) keys (:meth:`DesignSpace.task_key`)."""
         return {r[0] for r in self.conn.execute("SELECT sensor_mask FROM sets")}
 
     def add_sets(self, counts: Mapping[int, int], rows: Sequence[tuple]) -> None:
@@ -247,7 +251,7 @@ class Store:
         projected ones) and, for optimised tables, the objective, weight and seeds."""
         run = self.run_values()
         keys = ("table_objective", "table_weight", "table_seed", "n_optimise",
-                "seeds_optimise")
+                "seeds_optimise", "memory_bits")
         return {"tables": run.get("tables", IDENTITY_DEFAULTS["tables"]),
                 **{k: run[k] for k in keys if k in run}}
 
@@ -285,8 +289,9 @@ def _rollback(conn: sqlite3.Connection) -> None:
         conn.execute("ROLLBACK")
 
 
-def store_rows(store: Store, space: DesignSpace, masks: Sequence[int], rows: Sequence[tuple]
+def store_rows(store: Store, space: DesignSpace, keys: Sequence[int], rows: Sequence[tuple]
                ) -> None:
-    """Store a finished task: its sensor sets' rows and marks, in one transaction."""
-    per_set = len(space.actuator_masks())
-    store.add_sets({int(m): per_set for m in masks}, rows)
+    """Store a finished task: its sensor sets' rows and marks (task keys), in one
+    transaction."""
+    per_task = space.designs_per_task
+    store.add_sets({int(m): per_task for m in keys}, rows)

@@ -26,7 +26,7 @@ from ..sensors import NAMED_DESIGNS, SensorError, parse_sensors
 from ..synthesis.optimise import EXACT_LIMIT, RESTARTS, TableObjective
 from .build import build_chunk
 from .engine import EngineLost, LazyEngine, run_tasks, worker_timeout
-from .front import Front, front_columns, locate, pareto_front, parse_objectives
+from .front import PARTS, Front, front_columns, locate, pareto_front, parse_objectives
 from .score import TABLE_MODES, SweepInputs, rescore_chunk, score_chunk
 from .space import DesignSpace, design_space
 from .store import STORE_FILE, Store, StoreError, store_rows
@@ -105,16 +105,16 @@ def front_of_store(store: Store, objectives: Sequence[str]) -> tuple[Front, dict
     """The exact front of every stored design over ``objectives``, and the store's columns."""
     names = ["id", "sensors", "actuators", "n_sensors", "n_actuators", "regions",
              "entropy_nats", "kl_nats", "mean_cost", "mean_cost_se", "mean_final_distance",
-             "worst_failure"]
+             "worst_failure", "memory_bits"]
     cols = store.columns(names)
     cols["worst_failure"] = np.asarray(cols["worst_failure"], dtype=float)  # NULL: not asked
     if "worst_failure" in objectives and np.isnan(cols["worst_failure"]).any():
         raise StoreError(f"{store.path.parent}: some designs of this store were scored "
                          "without worst_failure; give another --out to sweep with it")
-    cols["n_sensors + n_actuators"] = cols["n_sensors"] + cols["n_actuators"]
+    cols[PARTS] = cols["n_sensors"] + cols["n_actuators"] + cols["memory_bits"]
     values = np.column_stack([np.asarray(cols[c], dtype=float)
                               for c in front_columns(objectives)])
-    return pareto_front(cols["id"], values, cols["n_sensors + n_actuators"], objectives), cols
+    return pareto_front(cols["id"], values, cols[PARTS], objectives), cols
 
 
 def _named_designs(scn: Scenario, space: DesignSpace) -> dict[str, int | None]:
@@ -153,7 +153,8 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
             budget: int | None = None, search_seed: int = 0,
             max_exhaustive: int = MAX_EXHAUSTIVE, tables: str = "projected",
             table_objective: TableObjective | None = None, table_seed: int = 0,
-            restarts: int | None = None) -> ExploreResult:
+            restarts: int | None = None,
+            memory_bits: str | int | Sequence[int] | None = None) -> ExploreResult:
     """Score every design of ``scn``'s space into ``out/designs.sqlite`` and rank its front.
 
     Paper Alg. 2 (one pass) of ``reference`` (default: Algorithm 1's final policy) onto
@@ -176,19 +177,25 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     (local search seeded by ``table_seed`` and the design's id, ``restarts`` random
     restarts); it is then scored on the evaluation starts as a projected one is
     (docs/explore.md §10). The store's identity records the table mode.
+
+    ``memory_bits`` (``"0,1,2"``; default 0 alone, today's store): every design exists once
+    per bit count; those with b > 0 are Mealy designs whose tables are optimised for
+    ``table_objective`` from the lifted memoryless optimum, whatever ``tables`` says
+    (docs/explore.md §12). The store's identity records the bit counts.
     """
     t0 = time.perf_counter()
     if tables not in TABLE_MODES:
         raise SensorError(f"--tables must be one of {', '.join(TABLE_MODES)}; got {tables!r}")
-    if tables == "projected" and table_objective is not None:
-        raise SensorError("--table-objective is for --tables optimised")
+    space = design_space(scn, sensors, actuators, max_sensors=max_sensors,
+                         max_actuators=max_actuators, memory_bits=memory_bits)
+    optimising = tables == "optimised" or any(space.memory_bits)
+    if not optimising and table_objective is not None:
+        raise SensorError("--table-objective is for --tables optimised or --memory-bits > 0")
     if table_objective is None:
         table_objective = TableObjective()
     restarts = RESTARTS if restarts is None else int(restarts)
     if restarts < 0 or table_seed < 0:
         raise SensorError("restarts and the table seed must be ≥ 0")
-    space = design_space(scn, sensors, actuators, max_sensors=max_sensors,
-                         max_actuators=max_actuators)
     objs = parse_objectives(objectives)
     planned = space.size
     if search is None:
@@ -204,7 +211,7 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     else:
         from .search import check_search
 
-        planned = check_search(space, search, budget) * len(space.actuator_masks())
+        planned = check_search(space, search, budget) * space.designs_per_task
         if isinstance(search_seed, bool) or not isinstance(search_seed, int | np.integer):
             raise SensorError(f"--search-seed must be an integer; got {search_seed!r}")
     out = Path(out)
@@ -216,12 +223,14 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
         reference = default_reference(scn)
     identity = _identity(scn, space, reference)
     table_run = {"tables": tables}
-    if tables == "optimised":
+    if optimising:
         table_run |= {**table_objective.identity(), "table_seed": int(table_seed),
                       "table_restarts": restarts, "table_exact_limit": EXACT_LIMIT,
                       "n_optimise": scn.montecarlo.optimise_starts,
                       "seeds_optimise": scn.seeds.optimise_seed}
     identity |= table_run
+    if space.has_memory:  # a memoryless store's identity stays as it was
+        identity["memory_bits"] = list(space.memory_bits)
     if workers is not None and workers < 1:
         raise SensorError(f"--workers must be at least 1; got {workers}")
     worker_timeout()  # a bad $CYBERFREE_WORKER_TIMEOUT is refused before the store is made
@@ -259,8 +268,9 @@ def _sweep(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
         "SELECT 1 FROM designs WHERE worst_failure IS NOT NULL LIMIT 1").fetchone() is not None
     inputs = SweepInputs(scn, space, reference, ideal_reference(scn, "mpc"),
                          scn.montecarlo.n_eval, scn.seeds.eval, failures=failures)
-    if table_run["tables"] == "optimised":
-        inputs = replace(inputs, tables="optimised", objective=objective or TableObjective(),
+    if "n_optimise" in table_run:  # optimised tables, or memory designs
+        inputs = replace(inputs, tables=table_run["tables"],
+                         objective=objective or TableObjective(),
                          optimise_ideal=ideal_reference(scn, "mpc",
                                                         n=table_run["n_optimise"],
                                                         seed=table_run["seeds_optimise"]),
@@ -271,7 +281,7 @@ def _sweep(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
                        page=page, progress=progress, t0=t0, algorithm=search, budget=budget,
                        seed=search_seed)
     finished = store.done_sets()
-    pending = [m for m in space.sensor_masks() if m not in finished]
+    pending = [k for k in space.task_keys() if k not in finished]
     chunks = [tuple(pending[k:k + CHUNK_SENSOR_SETS])
               for k in range(0, len(pending), CHUNK_SENSOR_SETS)]
     done, total = store.count(), space.size
@@ -287,7 +297,7 @@ def _sweep(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
 
     if chunks:
         run_tasks(get_client(), score_chunk, inputs, chunks, stored)
-    evaluated = done - (total - len(pending) * len(space.actuator_masks()))
+    evaluated = done - (total - len(pending) * space.designs_per_task)
     return finish(store, scn, space, objs, inputs, out, get_client, evaluated=evaluated,
                   hardware=hardware, page=page, progress=progress, t0=t0)
 
@@ -348,9 +358,10 @@ def _finish_front(store: Store, front: Front, cols: dict, space: DesignSpace, sc
     store.set_columns({"on_front": [(1, int(i)) for i in on_ids]}, reset=["on_front"])
     extra = store.columns(["id", "table_json", "fresh_mean_cost", "gates", "nor_gates"],
                           where="WHERE on_front = 1")
-    by_table: dict[tuple[int, str], list[int]] = {}
+    by_table: dict[tuple[int, int, str], list[int]] = {}
     for i, text in zip(extra["id"], extra["table_json"], strict=True):
-        by_table.setdefault((space.split_id(int(i))[0], str(text)), []).append(int(i))
+        key = (space.split_id(int(i))[0], space.bits_of(int(i)), str(text))
+        by_table.setdefault(key, []).append(int(i))
     need_fresh = {key for key, members in by_table.items()
                   if any(extra["fresh_mean_cost"][np.searchsorted(extra["id"], m)] is None
                          for m in members)}
@@ -362,11 +373,10 @@ def _finish_front(store: Store, front: Front, cols: dict, space: DesignSpace, sc
         fresh = SweepInputs(scn, space, inputs.reference,
                             ideal_reference(scn, "mpc", seed=fresh_seed), inputs.n_eval,
                             fresh_seed)
-        per_set: dict[int, list[str]] = {}
-        for s_mask, text in sorted(need_fresh):
-            per_set.setdefault(s_mask, []).append(text)
-        items = [(s, [{int(c): m for c, m in json.loads(t).items()} for t in texts])
-                 for s, texts in per_set.items()]
+        per_set: dict[tuple[int, int], list[str]] = {}
+        for s_mask, bits, text in sorted(need_fresh):
+            per_set.setdefault((s_mask, bits), []).append(text)
+        items = [(s, b, [table_of(t, b) for t in texts]) for (s, b), texts in per_set.items()]
         batches = [items[k:k + CHUNK_SENSOR_SETS] for k in range(0, len(items), CHUNK_SENSOR_SETS)]
         updates: dict[str, list] = {"fresh_mean_cost": [], "fresh_kl_nats": [],
                                     "fresh_entropy_nats": [], "fresh_mean_final_distance": []}
@@ -374,9 +384,9 @@ def _finish_front(store: Store, front: Front, cols: dict, space: DesignSpace, sc
 
         def rescored(batch, results):
             nonlocal finished
-            for (s_mask, _), scored in zip(batch, results, strict=True):
-                for text, sc in zip(per_set[s_mask], scored, strict=True):
-                    for i in by_table[(s_mask, text)]:
+            for (s_mask, bits, _), scored in zip(batch, results, strict=True):
+                for text, sc in zip(per_set[(s_mask, bits)], scored, strict=True):
+                    for i in by_table[(s_mask, bits, text)]:
                         updates["fresh_mean_cost"].append((sc.mean_cost, i))
                         updates["fresh_kl_nats"].append((sc.kl_nats, i))
                         updates["fresh_entropy_nats"].append((sc.entropy_nats, i))
@@ -389,10 +399,11 @@ def _finish_front(store: Store, front: Front, cols: dict, space: DesignSpace, sc
         store.set_columns(updates)
     if need_hw:
         keys = sorted(need_hw)
-        items = [(s, {int(c): m for c, m in json.loads(t).items()}) for s, t in keys]
+        items = [(s, b, table_of(t, b)) for s, b, t in keys]
         batches = [list(range(k, min(k + _BUILD_CHUNK, len(items))))
                    for k in range(0, len(items), _BUILD_CHUNK)]
-        counts: dict[str, list[tuple]] = {"gates": [], "nor_gates": [], "logic_depth": []}
+        counts: dict[str, list[tuple]] = {"gates": [], "nor_gates": [], "logic_depth": [],
+                                          "flip_flops": []}
         places: list[tuple] = []
         built = 0
 
@@ -404,7 +415,7 @@ def _finish_front(store: Store, front: Front, cols: dict, space: DesignSpace, sc
                 place = f"hardware/{_slug(label)}"
                 _write_hardware(out / place, label, res)
                 for col, values in counts.items():
-                    values.extend((res[col], i) for i in members)
+                    values.extend((res.get(col), i) for i in members)
                 places.extend((place, i) for i in members)
             built += len(batch)
             if progress:
@@ -415,8 +426,20 @@ def _finish_front(store: Store, front: Front, cols: dict, space: DesignSpace, sc
 
 
 def _parts(space: DesignSpace, design_id: int) -> int:
+    """Sensors + actuators + flip-flops (one per memory bit) of a design."""
     s, a = space.split_id(design_id)
-    return bin(s).count("1") + bin(a).count("1")
+    return bin(s).count("1") + bin(a).count("1") + space.bits_of(design_id)
+
+
+def table_of(text: str, memory_bits: int) -> dict:
+    """A stored ``table_json``: code → mode, or with b > 0 memory bits (code, memory) →
+    (mode, next memory)."""
+    from ..synthesis.memory_tables import table_from_json
+
+    doc = json.loads(text)
+    if memory_bits:
+        return table_from_json(doc, memory_bits)
+    return {int(c): int(m) for c, m in doc.items()}
 
 
 def _rescore_item(inputs: SweepInputs, batch):
@@ -439,6 +462,8 @@ def _write_hardware(directory: Path, label: str, res: dict) -> None:
     write_json(directory / "hardware.json",
                {"design": label, "gates": res["gates"], "nor_gates": res["nor_gates"],
                 "logic_depth": res["logic_depth"], "testbench_passed": res["bench_passed"],
+                **({"memory_bits": res["memory_bits"], "flip_flops": res.get("flip_flops")}
+                   if res.get("memory_bits") else {}),
                 "logic": res["logic"], "literals": res["literals"], "terms": res["terms"],
                 **({"not_built": res["not_built"]} if "not_built" in res else {})})
 
@@ -450,18 +475,22 @@ def _report(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str]
     from ..io import write_json
 
     ids = cols["id"]
-    extra = store.columns(["id", "gates", "nor_gates", "logic_depth", "hardware", "table_json",
-                           "fresh_mean_cost",
+    extra = store.columns(["id", "gates", "nor_gates", "logic_depth", "flip_flops", "hardware",
+                           "table_json", "fresh_mean_cost",
                            "fresh_kl_nats", "fresh_entropy_nats", "fresh_mean_final_distance"],
                           where="WHERE on_front = 1")
     pos = {int(i): k for k, i in enumerate(extra["id"])}
     front_rows = {}
     for i, k in pos.items():
+        bits = space.bits_of(i)
+        table = table_of(extra["table_json"][k], bits)
         front_rows[i] = {
-            "table": {int(c): int(m) for c, m in json.loads(extra["table_json"][k]).items()},
+            # the regions' modes (with memory: at memory state 0, where every run starts)
+            "table": {c: v[0] for (c, m), v in table.items() if m == 0} if bits else table,
+            **({"memory_table": json.loads(extra["table_json"][k])} if bits else {}),
             "hardware": extra["hardware"][k],
             **{c: None if extra[c][k] is None else int(extra[c][k])
-               for c in ("gates", "nor_gates", "logic_depth")},
+               for c in ("gates", "nor_gates", "logic_depth", "flip_flops")},
             "fresh": {"mean_cost": _num(extra["fresh_mean_cost"][k]),
                       "kl_nats": _num(extra["fresh_kl_nats"][k]),
                       "entropy_nats": _num(extra["fresh_entropy_nats"][k]),
@@ -474,7 +503,7 @@ def _report(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str]
             "scores": {o: _num(front.values[first, j]) for j, o in enumerate(objs)},
             "metrics": _metrics(cols, first), "fresh": rec["fresh"], "gates": rec["gates"],
             "nor_gates": rec["nor_gates"], "logic_depth": rec["logic_depth"],
-            "hardware": rec["hardware"],
+            "flip_flops": rec["flip_flops"], "hardware": rec["hardware"],
             "designs": [space.label(int(ids[m])) for m in members]})
     named = {}
     index = {int(i): k for k, i in enumerate(ids)}
@@ -522,7 +551,7 @@ def _num(v: Any) -> float | None:
 def _metrics(cols: dict, k: int) -> dict:
     return {"sensors": str(cols["sensors"][k]), "actuators": str(cols["actuators"][k]),
             "n_sensors": int(cols["n_sensors"][k]), "n_actuators": int(cols["n_actuators"][k]),
-            "regions": int(cols["regions"][k]),
+            "regions": int(cols["regions"][k]), "memory_bits": int(cols["memory_bits"][k]),
             "entropy_nats": float(cols["entropy_nats"][k]),
             "kl_nats": float(cols["kl_nats"][k]), "mean_cost": float(cols["mean_cost"][k]),
             "mean_cost_se": float(cols["mean_cost_se"][k]),

@@ -24,6 +24,7 @@ from ..policies import Policy
 from ..scenario import Scenario
 from ..sensors import parse_sensors, sensed_regions
 from ..synthesis.memory_tables import check_memory_bits, lift, memory_choices
+from ..synthesis.memory_tables import table_json as _memory_json
 from ..synthesis.optimise import (
     EXACT_LIMIT,
     RESTARTS,
@@ -271,12 +272,6 @@ class MemoryDesign:
                 "memoryless": t["memoryless"], "projected": t["projected"],
                 "front_tables": None,
                 "files": {k: str(v) for k, v in self.files.items()}}
-
-
-def _memory_json(table: dict, bits: int) -> dict[str, list[list[int]]]:
-    """code → [[mode, next] per memory state 0..M−1]."""
-    codes = sorted({c for c, _ in table})
-    return {str(c): [list(table[(c, s)]) for s in range(1 << bits)] for c in codes}
 
 
 def _scores(s) -> dict:

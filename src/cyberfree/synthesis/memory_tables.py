@@ -18,7 +18,8 @@ import numpy as np
 from ..policies import MAX_MEMORY_BITS
 from .optimise import OptimiseError
 
-__all__ = ["check_memory_bits", "memory_choices", "lift", "split", "mealy_table"]
+__all__ = ["check_memory_bits", "memory_choices", "lift", "split", "mealy_table", "mealy_vector",
+           "table_json", "table_from_json"]
 
 
 def check_memory_bits(bits: object) -> int:
@@ -59,3 +60,26 @@ def mealy_table(codes: np.ndarray, vector: np.ndarray, bits: int
     modes, nexts = split(vector, bits)
     return {(int(c), s): (int(modes[r * m + s]), int(nexts[r * m + s]))
             for r, c in enumerate(codes) for s in range(m)}
+
+
+def mealy_vector(codes: np.ndarray, table: dict[tuple[int, int], tuple[int, int]], bits: int
+                 ) -> np.ndarray:
+    """The Mealy vector of a (code, memory) → (mode, next memory) table over ``codes``: the
+    inverse of :func:`mealy_table`."""
+    m = 1 << bits
+    return np.array([table[(int(c), s)][0] * m + table[(int(c), s)][1]
+                     for c in codes for s in range(m)], dtype=np.int64)
+
+
+def table_json(table: dict[tuple[int, int], tuple[int, int]], bits: int
+               ) -> dict[str, list[list[int]]]:
+    """code → [[mode, next] per memory state 0..M−1]: a Mealy table as design files and the
+    explore store write it."""
+    codes = sorted({c for c, _ in table})
+    return {str(c): [list(table[(c, s)]) for s in range(1 << bits)] for c in codes}
+
+
+def table_from_json(doc: dict, bits: int) -> dict[tuple[int, int], tuple[int, int]]:
+    """The (code, memory) → (mode, next memory) table of its :func:`table_json` form."""
+    return {(int(c), s): (int(v[s][0]), int(v[s][1]))
+            for c, v in doc.items() for s in range(1 << bits)}

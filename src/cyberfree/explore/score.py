@@ -42,10 +42,13 @@ from .space import DesignSpace
 
 __all__ = ["SweepInputs", "ScoredTable", "project_sensor_set", "score_vectors",
            "score_chunk", "rescore_chunk", "entropy_from_counts", "table_scorer",
-           "optimise_sensor_set", "TABLE_MODES"]
+           "optimise_sensor_set", "TABLE_MODES", "MEMORY_EXACT_LIMIT"]
 
 #: how a sweep fills a design's table: Algorithm 2's projection, or the table optimiser
 TABLE_MODES = ("projected", "optimised")
+#: most Mealy tables a sweep's memory design enumerates exactly (more: the local search);
+#: far below the one-design optimiser's limit, as a sweep optimises thousands of designs
+MEMORY_EXACT_LIMIT = 4096
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +67,7 @@ class SweepInputs:
     optimise_ideal: Reference | None = field(default=None, repr=False)  # P on those starts
     search_seed: int = 0  # the local search's seed (mixed with each design's id)
     restarts: int = RESTARTS
+    memory_exact_limit: int = MEMORY_EXACT_LIMIT  # Mealy tables enumerated up to this many
 
     @property
     def starts(self) -> np.ndarray:
@@ -291,10 +295,11 @@ def optimise_sensor_set(inputs: SweepInputs, s_mask: int, sensors: Sequence[Comp
         start = vectors[t]
         if memory_bits:
             choices, start = memory_choices(choices, memory_bits), lift(start, memory_bits)
+        limit = {"limit": inputs.memory_exact_limit} if memory_bits else {}
         res = optimise_table(memo, choices, start, inputs.objective,
                              seed=design_seed(inputs.search_seed, s_mask << n_act | a_mask,
                                               memory_bits),
-                             restarts=inputs.restarts)
+                             restarts=inputs.restarts, **limit)
         key = res.vector.tobytes()
         if key not in index:
             index[key] = len(out)

@@ -27,7 +27,7 @@ from ..synthesis.optimise import EXACT_LIMIT, RESTARTS, TableObjective
 from .build import build_chunk
 from .engine import EngineLost, LazyEngine, run_tasks, worker_timeout
 from .front import PARTS, Front, front_columns, locate, pareto_front, parse_objectives
-from .score import TABLE_MODES, SweepInputs, rescore_chunk, score_chunk
+from .score import MEMORY_EXACT_LIMIT, TABLE_MODES, SweepInputs, rescore_chunk, score_chunk
 from .space import DesignSpace, design_space
 from .store import STORE_FILE, Store, StoreError, store_rows
 
@@ -230,7 +230,8 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
                       "seeds_optimise": scn.seeds.optimise_seed}
     identity |= table_run
     if space.has_memory:  # a memoryless store's identity stays as it was
-        identity["memory_bits"] = list(space.memory_bits)
+        identity |= {"memory_bits": list(space.memory_bits),
+                     "memory_exact_limit": MEMORY_EXACT_LIMIT}
     if workers is not None and workers < 1:
         raise SensorError(f"--workers must be at least 1; got {workers}")
     worker_timeout()  # a bad $CYBERFREE_WORKER_TIMEOUT is refused before the store is made

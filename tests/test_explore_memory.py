@@ -16,8 +16,10 @@ from cyberfree import paper_scenario
 from cyberfree.cli import main
 from cyberfree.explore import explore
 from cyberfree.explore.export import export_stored
+from cyberfree.explore.score import SweepInputs, score_chunk
 from cyberfree.explore.space import design_space, parse_design
-from cyberfree.explore.store import StoreError
+from cyberfree.explore.store import ROW_FIELDS, StoreError
+from cyberfree.metrics import ideal_reference
 from cyberfree.sensors import SensorError
 from cyberfree.stages.sensors import default_reference
 
@@ -50,19 +52,19 @@ def _rows(directory):
 
 
 def test_memoryless_store_keeps_its_ids_rows_and_identity(tmp_path, tiny, reference):
-    plain = explore(tiny, tmp_path / "plain", workers=1, reference=reference, hardware=False,
-                    page=False, **LIBRARY)
+    """``--memory-bits 0`` is the memoryless sweep: ids ``s << n | a``, the rows the scoring
+    of a space without a memory axis gives, no memory key in the store's identity."""
     zero = explore(tiny, tmp_path / "zero", workers=1, reference=reference, hardware=False,
                    page=False, memory_bits="0", **LIBRARY)
-    space = plain.space
-    rows = _rows(plain.out)
-    assert [r["id"] for r in rows] == sorted(space.design_id(s, a) for s in
-                                             space.sensor_masks()
-                                             for a in space.actuator_masks())
+    space = design_space(tiny, **LIBRARY)
+    inputs = SweepInputs(tiny, space, reference, ideal_reference(tiny, "mpc"),
+                         tiny.montecarlo.n_eval, tiny.seeds.eval)
+    want = sorted(score_chunk(inputs, space.sensor_masks()))
+    rows = _rows(zero.out)
     assert [r["id"] for r in rows] == [(s << 2) | a for s in (1, 2, 3) for a in (1, 2, 3)]
+    assert [tuple(r[f] for f in ROW_FIELDS) for r in rows] == want
     assert {r["memory_bits"] for r in rows} == {0}
-    assert rows == _rows(zero.out)
-    with sqlite3.connect(plain.out / "designs.sqlite") as conn:
+    with sqlite3.connect(zero.out / "designs.sqlite") as conn:
         keys = {k for (k,) in conn.execute("SELECT key FROM run")}
     assert "memory_bits" not in keys and "memory_exact_limit" not in keys
 
@@ -128,8 +130,8 @@ def test_resume_with_other_bit_counts_is_refused(memory_store, tiny, reference):
 
 def test_search_takes_the_bit_count_as_a_variable(tmp_path, tiny, reference):
     res = explore(tiny, tmp_path / "search", workers=1, reference=reference, hardware=False,
-                  page=False, memory_bits="0,1", search="nsga2", budget=24,
-                  objectives="cost,memory_bits", sensors="1/2,1/5,2/3", actuators="1")
+                  page=False, memory_bits="0,1", search="nsga2", budget=8,
+                  objectives="cost,memory_bits", sensors="1/2,1/5", actuators="1")
     rows = _rows(res.out)
     assert {r["memory_bits"] for r in rows} == {0, 1}
     hist = res.extra["hypervolume_history"]

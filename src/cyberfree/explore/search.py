@@ -180,7 +180,7 @@ def search_designs(store: Store, scn: Scenario, space: DesignSpace, objectives: 
     # count), then random small sets up to the population size
     bit_counts = space.memory_bits
     first = [space.task_key(1 << k, bit_counts[k % len(bit_counts)]) for k in range(n_sensors)]
-    while len(first) < pop:
+    while len(first) < min(pop, space.n_sensor_sets * len(bit_counts)):  # a small space
         x = rng.random(n_var) < rng.choice([0.15, 0.3, 0.5])
         if x[:n_sensors].any() and _decode(space, x) not in first:
             first.append(_decode(space, x))

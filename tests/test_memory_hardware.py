@@ -156,3 +156,20 @@ def test_table_design_refuses_a_memory_table_of_the_wrong_size(built):
     with pytest.raises(ValueError, match="maps every"):
         project_design(scn, "1/2,1/5", FixedMode(1), design_table="optimised",
                        choose_table=lambda res: (short, {}), memory_bits=1, figures=False)
+
+
+def test_a_state_bit_that_stays_zero_is_drawn_and_built(tmp_path):
+    """A next-state output that is never on (the memory keeps 0) is a constant: the circuit
+    draws it as 0 into its register, and both Verilog forms pass the bench."""
+    names, codes = ["1/2", "1/5"], [0, 1, 2, 3]
+    table = {(c, m): (1 + c % 2, 0) for c in codes for m in range(2)}
+    design = mealy_design(names, codes, table, [1, 2], 1)
+    assert next_states(design, np.array([0, 1, 2, 3, 4, 5, 6, 7])).tolist() == [0] * 8
+    from cyberfree.hardware import circuit_svg, decision_diagram_svg
+
+    circuit_svg(design, tmp_path / "circuit.svg")
+    decision_diagram_svg(design, tmp_path / "dd.svg")
+    assert (tmp_path / "circuit.svg").stat().st_size > 0
+    assert "m0_next" in to_verilog(design) and "m0_next" in to_verilog_case(design)
+    if shutil.which("iverilog"):
+        assert run_testbench(design) and run_testbench(design, source=to_verilog_case(design))

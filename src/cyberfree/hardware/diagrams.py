@@ -441,13 +441,16 @@ def _draw_circuit(d: schemdraw.Drawing, design: LogicDesign, colors: Mapping[int
     # Vertical plan: groups of terms per actuator, top to bottom.
     y_top = 0.0
     y = y_top - 2.6  # below the input labels and NOT gates
-    plan: list[tuple[ActuatorLogic, list[tuple[Product, float]]]] = []
+    plan: list[tuple[ActuatorLogic, list[tuple[Product | None, float]]]] = []
     for a in outputs:
-        rows = []
+        rows: list[tuple[Product | None, float]] = []
         for t in a.terms:
             h = _gate_height(len(t.literals))
             rows.append((t, y - h / 2))
             y -= h
+        if not rows:  # an output that is never on (a state bit that stays 0): constant 0
+            rows.append((None, y - 0.5))
+            y -= 1.0
         plan.append((a, rows))
         y -= 0.6
     y_bottom = y + 0.6
@@ -473,6 +476,10 @@ def _draw_circuit(d: schemdraw.Drawing, design: LogicDesign, colors: Mapping[int
     for func, rows in plan:
         outs: list[float] = []
         for t, yc in rows:
+            if t is None:
+                d.add(elm.Line().at((x_and, yc)).to((x_term_out, yc)).label("0", loc="left"))
+                outs.append(yc)
+                continue
             k = len(t.literals)
             if k == 0:
                 d.add(elm.Line().at((x_and, yc)).to((x_term_out, yc)).label("1", loc="left"))

@@ -100,6 +100,17 @@ def _variable_names(sensors: Sequence[str]) -> tuple[str, ...]:
     return tuple(names)
 
 
+def _same_keys(table: Mapping[Any, Any], keys: Sequence[Any], missing: str, extra: str
+               ) -> None:
+    """ValueError unless ``table`` holds exactly ``keys`` (the first few listed)."""
+    lacking = [k for k in keys if k not in table]
+    if lacking:
+        raise ValueError(missing.format(lacking[:5]))
+    beyond = sorted(set(table) - set(keys))
+    if beyond:
+        raise ValueError(extra.format(beyond[:5]))
+
+
 @dataclass(frozen=True)
 class TruthTable:
     """Input bits -> mode (and next memory state) for the occurring input codes; the input
@@ -154,12 +165,8 @@ class TruthTable:
         if any(not 0 <= v < (1 << b) for v in nxt.values()):
             raise ValueError(f"next memory states must be in 0..{(1 << b) - 1}")
         tab = {int(c): int(m) for c, m in table.items()}
-        missing = [c for c in codes_t if c not in tab]
-        if missing:
-            raise ValueError(f"table has no mode for occurring codes {missing[:5]}")
-        extra = sorted(set(tab) - set(codes_t))
-        if extra:
-            raise ValueError(f"table has codes that are not occurring codes: {extra[:5]}")
+        _same_keys(tab, codes_t, "table has no mode for occurring codes {}",
+                   "table has codes that are not occurring codes: {}")
         unknown = sorted({m for m in tab.values() if m != 0 and m not in modes_t})
         if unknown:
             raise ValueError(f"table uses modes {unknown} not among the modes {modes_t}")
@@ -186,12 +193,8 @@ class TruthTable:
         regions_t = sorted({int(c) for c in regions})
         pairs = [(c, m) for c in regions_t for m in range(1 << max(b, 0))]
         tab = {(int(c), int(m)): (int(v[0]), int(v[1])) for (c, m), v in table.items()}
-        missing = [p for p in pairs if p not in tab]
-        if missing:
-            raise ValueError(f"memory table has no entry for (code, memory) {missing[:5]}")
-        extra = sorted(set(tab) - set(pairs))
-        if extra:
-            raise ValueError(f"memory table has pairs outside regions × states: {extra[:5]}")
+        _same_keys(tab, pairs, "memory table has no entry for (code, memory) {}",
+                   "memory table has pairs outside regions × states: {}")
         codes = [c | m << n for c, m in pairs]
         return cls(sensors, codes, {c | m << n: tab[(c, m)][0] for c, m in pairs}, modes, b,
                    {c | m << n: tab[(c, m)][1] for c, m in pairs} if b else None)

@@ -278,14 +278,7 @@ def testbench(
             " c, expected, enables);",
             "            end",
         ]
-    lines += [
-        "        end",
-        "    endtask",
-        "",
-        "    initial begin",
-        "        errors = 0;",
-        "        checked = 0;",
-    ]
+    lines += _BENCH_START
     index = {a.mode: i for i, a in enumerate(design.actuators)}
     for c in t.codes:
         mode = want[c]
@@ -300,11 +293,21 @@ def testbench(
         if mode in index:
             bits[max(m, 1) - 1 - index[mode]] = "1"
         lines.append(f"        check({n}'d{c}, {max(m, 1)}'b{''.join(bits)});  // mode {mode}")
-    lines += [
-        f"        if (errors == 0 && checked == {len(t.codes)})",
+    return "\n".join(lines + _bench_end(len(t.codes), "codes"))
+
+
+#: the end of a bench's check task and the start of its stimulus
+_BENCH_START = ["        end", "    endtask", "", "    initial begin", "        errors = 0;",
+                "        checked = 0;"]
+
+
+def _bench_end(total: int, what: str) -> list[str]:
+    """A bench's verdict: PASS only when every one of ``total`` checks ran and held."""
+    return [
+        f"        if (errors == 0 && checked == {total})",
         '            $display("PASS");',
         "        else",
-        f'            $display("FAIL %0d of %0d codes (%0d applied)", errors, {len(t.codes)}, '
+        f'            $display("FAIL %0d of %0d {what} (%0d applied)", errors, {total}, '
         "checked);",
         "        $finish;",
         "    end",
@@ -312,7 +315,6 @@ def testbench(
         "`default_nettype wire",
         "",
     ]
-    return "\n".join(lines)
 
 
 testbench.__test__ = False  # type: ignore[attr-defined]  # not a pytest test despite its name
@@ -369,14 +371,7 @@ def _mealy_bench(design: LogicDesign, module: str, walks: Sequence[Sequence[Step
         '                $display("FAIL run %0d step %0d code %0d: expected next memory '
         '%0d, got %0d", w, s, c, mn, state);',
         "            end",
-        "        end",
-        "    endtask",
-        "",
-        "    initial begin",
-        "        errors = 0;",
-        "        checked = 0;",
-        "        code = 0;",
-    ]
+    ] + _BENCH_START + ["        code = 0;"]
     total = 0
     for w, walk in enumerate(walks):
         lines.append(f"        restart;  // run {w}")
@@ -396,19 +391,7 @@ def _mealy_bench(design: LogicDesign, module: str, walks: Sequence[Sequence[Step
                 bits[k - 1 - index[mode]] = "1"
             lines.append(f"        step({w}, {i}, {n}'d{code}, {b}'d{mem}, {k}'b{''.join(bits)},"
                          f" {b}'d{nxt});  // mode {mode}")
-    lines += [
-        f"        if (errors == 0 && checked == {total})",
-        '            $display("PASS");',
-        "        else",
-        f'            $display("FAIL %0d of %0d steps (%0d applied)", errors, {total}, '
-        "checked);",
-        "        $finish;",
-        "    end",
-        "endmodule",
-        "`default_nettype wire",
-        "",
-    ]
-    return "\n".join(lines)
+    return "\n".join(lines + _bench_end(total, "steps"))
 
 
 def _tool(name: str) -> str:

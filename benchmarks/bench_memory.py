@@ -1,12 +1,13 @@
 """Memory as a design axis: the cost of ``cyberfree explore --memory-bits 0,1 --search nsga2``.
 
     python benchmarks/bench_memory.py [--budget 5000] [--workers 2] [--scenario paper|FILE]
-        [--actuators LIST] [--n-optimise N] [--out DIR]
+        [--actuators LIST] [--n-optimise N] [--restarts N] [--exact-limit N] [--out DIR]
 
 Runs the command as a whole process in a fresh store directory (or ``--out``), times it, and
 reads the store back: designs and tasks per bit count, the front's members per bit count,
-and seconds per stored design. ``--n-optimise`` overrides the scenario's optimisation starts
-(``[montecarlo] n_optimise``) for a cheaper inner loop. Prints the record and writes
+and seconds per stored design. ``--n-optimise``, ``--restarts`` and ``--exact-limit`` are
+passed to the command (a cheaper table optimisation: fewer optimisation starts, fewer random
+restarts, local search above a smaller table count). Prints the record and writes
 benchmarks/memory_axis.json.
 """
 
@@ -23,18 +24,6 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 CLI = str(Path(sys.executable).parent / "cyberfree")
-
-
-def _scenario_file(name: str, n_optimise: int | None, directory: Path) -> str:
-    """The scenario to run: a name or file as given, or a copy with other optimisation starts."""
-    if n_optimise is None:
-        return name
-    from cyberfree import load_scenario
-
-    scn = load_scenario(name).with_changes(montecarlo={"n_optimise": n_optimise})
-    path = directory / "scenario.toml"
-    path.write_text(scn.to_toml())
-    return str(path)
 
 
 def _read(store: Path) -> dict:
@@ -54,16 +43,21 @@ def main() -> None:
     ap.add_argument("--scenario", default="paper")
     ap.add_argument("--actuators", default=None)
     ap.add_argument("--n-optimise", type=int, default=None)
+    ap.add_argument("--restarts", type=int, default=None)
+    ap.add_argument("--exact-limit", type=int, default=None)
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out or Path(tmp) / "store"
-        cmd = [CLI, "explore", "--out", str(out), "--scenario",
-               _scenario_file(args.scenario, args.n_optimise, Path(tmp)),
+        cmd = [CLI, "explore", "--out", str(out), "--scenario", args.scenario,
                "--memory-bits", "0,1", "--search", "nsga2", "--budget", str(args.budget),
                "--workers", str(args.workers), "--json"]
         if args.actuators:
             cmd += ["--actuators", args.actuators]
+        for flag, value in (("--n-optimise", args.n_optimise), ("--restarts", args.restarts),
+                            ("--exact-limit", args.exact_limit)):
+            if value is not None:
+                cmd += [flag, str(value)]
         t0 = time.perf_counter()
         done = subprocess.run(cmd, capture_output=True, text=True)
         seconds = time.perf_counter() - t0

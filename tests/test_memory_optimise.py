@@ -13,7 +13,7 @@ from click.testing import CliRunner
 import cyberfree as cf
 from cyberfree import paper_scenario
 from cyberfree.cli import main
-from cyberfree.explore.score import _table_runs
+from cyberfree.explore.score import _table_arrays
 from cyberfree.explore.tables import optimise_design
 from cyberfree.metrics import evaluate
 from cyberfree.noise import with_noise
@@ -58,8 +58,8 @@ def test_batch_scorer_is_the_rollout_and_evaluate(cell, world, sensors, bits):
     gx, gy = scn.montecarlo.kl_grid
     (x0, x1), (y0, y1) = scn.bounds
     hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
-    runs = _table_runs(scn, tuple(comps), codes, vectors, starts, hbox, bits)
-    for vec, (h, cost, final, hist) in zip(vectors, runs, strict=True):
+    runs = _table_arrays(scn, tuple(comps), codes, vectors, starts, hbox, bits)
+    for vec, h, cost, final, hist in zip(vectors, *runs, strict=True):
         policy = MemoryPolicy(comps, mealy_table(codes, vec, bits), bits)
         res = cf.rollout(scn, policy, starts, histogram=(gx, gy))
         np.testing.assert_array_equal(cost, res.cost)

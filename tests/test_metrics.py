@@ -62,3 +62,17 @@ def test_evaluation_of_ideal_and_null(scn):
     assert ideal.mean_cost == pytest.approx(ref.mean_cost)
     again = cf.evaluate(small, cf.FixedMode(0), reference=ref)
     assert again.mean_cost == null.mean_cost and again.kl_nats == null.kl_nats
+
+
+def test_batched_kl_is_the_one_histogram_kl_row_by_row():
+    from cyberfree.metrics import kl_divergence, kl_divergences
+
+    rng = np.random.default_rng(3)
+    p = rng.poisson(2.0, (12, 8)).astype(float)
+    q = rng.poisson(0.5, (40, 12, 8)).astype(float)
+    q[0] = p  # KL(P‖P) = 0
+    batch = kl_divergences(p, q, 1e-6)
+    assert batch[0] == 0.0
+    assert list(batch) == [kl_divergence(p, row, 1e-6) for row in q]
+    with pytest.raises(ValueError, match="differ in shape"):
+        kl_divergences(p, q[:, :6])

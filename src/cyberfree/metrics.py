@@ -164,6 +164,19 @@ def kl_divergence(p_counts: np.ndarray, q_counts: np.ndarray, alpha: float = 1e-
     return float(max((p * np.log(p / q)).sum(), 0.0))
 
 
+def kl_divergences(p_counts: np.ndarray, q_rows: np.ndarray, alpha: float = 1e-6
+                   ) -> np.ndarray:
+    """:func:`kl_divergence` of ``p_counts`` against each row of ``q_rows`` (T, …) at once,
+    each value the same float as the one-histogram call (the same sums, row by row)."""
+    p = np.asarray(p_counts, dtype=float).ravel() + alpha
+    q = np.asarray(q_rows, dtype=float).reshape(len(q_rows), -1) + alpha
+    if q.shape[1:] != p.shape:
+        raise ValueError(f"histograms differ in shape: {p.shape} vs {q.shape[1:]}")
+    p /= p.sum()
+    q /= q.sum(axis=1, keepdims=True)
+    return np.maximum((p * np.log(p / q)).sum(axis=1), 0.0)
+
+
 # -- reference distribution of the ideal controller, computed once -------------------------
 
 @dataclass(frozen=True, eq=False)

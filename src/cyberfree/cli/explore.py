@@ -8,7 +8,15 @@ import click
 
 from ..scenario import load_scenario
 from ._common import InputError, dump, json_option, scenario_option, user_errors
-from .optimise import table_objective_of, table_objective_option, weight_option
+from .optimise import (
+    exact_limit_option,
+    n_optimise_option,
+    restarts_option,
+    search_options,
+    table_objective_of,
+    table_objective_option,
+    weight_option,
+)
 
 
 class _Bar:
@@ -97,11 +105,15 @@ class _Bar:
                    "Mealy designs with optimised tables.")
 @table_objective_option
 @weight_option
+@restarts_option
+@n_optimise_option
+@exact_limit_option
 @json_option
 @user_errors
 def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuators, objectives,
                     workers, scheduler, reference, search, budget, search_seed, max_exhaustive,
-                    tables, memory_bits, table_obj, weight, as_json) -> None:
+                    tables, memory_bits, table_obj, weight, restarts, n_optimise, exact_limit,
+                    as_json) -> None:
     """Score every sensor x actuator design of a cell, store it, and rank its Pareto front."""
     from ..explore.engine import EngineError, EngineLost
     from ..explore.space import parse_memory_bits
@@ -118,7 +130,11 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
             raise InputError("--table-objective and --weight are for --tables optimised or "
                              "--memory-bits > 0")
         objective = table_objective_of(table_obj, weight)
-    scn = load_scenario(scenario)
+    if (restarts, n_optimise, exact_limit) != (None, None, None) and tables != "optimised" \
+            and not any(bits):
+        raise InputError("--restarts, --n-optimise and --exact-limit are for --tables "
+                         "optimised or --memory-bits > 0")
+    scn, restarts = search_options(load_scenario(scenario), restarts, n_optimise)
     if workers is not None and workers < 1:
         raise InputError(f"--workers must be at least 1; got {workers}")
     if budget is not None and search is None:
@@ -131,7 +147,8 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
                              objectives=objectives, workers=workers, scheduler=scheduler,
                              reference=ref, progress=bar, search=search, budget=budget,
                              search_seed=search_seed, max_exhaustive=max_exhaustive,
-                             tables=tables, table_objective=objective, memory_bits=bits)
+                             tables=tables, table_objective=objective, memory_bits=bits,
+                             restarts=restarts, exact_limit=exact_limit)
     except (StoreError, EngineError, EngineLost) as err:  # also a second writer, a lost engine
         raise InputError(str(err)) from None
     if as_json:

@@ -26,6 +26,31 @@ table_objective_option = click.option(
          "ideal, or J + λ·KL (default cost).")
 weight_option = click.option("--weight", type=float, default=None, metavar="λ",
                              help="λ ≥ 0 of --table-objective cost+kl.")
+restarts_option = click.option(
+    "--restarts", type=int, default=None, metavar="N",
+    help="Random restarts of each table's local search, after its descent from the start "
+         "table (default 3).")
+n_optimise_option = click.option(
+    "--n-optimise", "n_optimise", type=int, default=None, metavar="N",
+    help="Optimisation starts the table optimiser scores on (default: the scenario's "
+         "[montecarlo] n_optimise, 200).")
+
+exact_limit_option = click.option(
+    "--exact-limit", "exact_limit", type=int, default=None, metavar="N",
+    help="Score every table of a design when they number at most N, else search locally "
+         "(default 100000).")
+
+
+def search_options(scn, restarts: int | None, n_optimise: int | None):
+    """The scenario with ``--n-optimise`` applied, and the restarts; one line, exit 2, on a
+    negative restart count or fewer than one optimisation start."""
+    if restarts is not None and restarts < 0:
+        raise InputError(f"--restarts must be an integer ≥ 0; got {restarts}")
+    if n_optimise is None:
+        return scn, restarts
+    if n_optimise < 1:
+        raise InputError(f"--n-optimise must be an integer ≥ 1; got {n_optimise}")
+    return scn.with_changes(montecarlo={"n_optimise": n_optimise}), restarts
 
 
 @click.command("optimise")
@@ -46,11 +71,13 @@ weight_option = click.option("--weight", type=float, default=None, metavar="λ",
 @click.option("--memory-bits", "memory_bits", type=int, default=0, show_default=True,
               metavar="B", help="Memory bits the design keeps between steps (0..2): a Mealy "
                                 "table over (region, memory state), optimised.")
+@restarts_option
+@n_optimise_option
 @scenario_option
 @json_option
 @user_errors
 def optimise_command(sensors, actuators, table_obj, weight, seed, exact, reference, out,
-                     memory_bits, scenario, as_json) -> None:
+                     memory_bits, restarts, n_optimise, scenario, as_json) -> None:
     """Optimise a design's region → mode table over closed-loop rollouts and build it."""
     from ..explore.tables import optimise_design
     from ..sensors import parse_sensors
@@ -63,7 +90,7 @@ def optimise_command(sensors, actuators, table_obj, weight, seed, exact, referen
         bits = check_memory_bits(memory_bits)
     except OptimiseError as err:
         raise InputError(str(err)) from None
-    scn = load_scenario(scenario)
+    scn, restarts = search_options(load_scenario(scenario), restarts, n_optimise)
     parse_sensors(sensors, scn)
     if seed < 0:
         raise InputError(f"--seed must be ≥ 0; got {seed}")
@@ -72,7 +99,8 @@ def optimise_command(sensors, actuators, table_obj, weight, seed, exact, referen
     try:
         res = optimise_design(scn, sensors, actuators, objective=objective, seed=seed,
                               exact=True if exact else None, reference=ref, out=out,
-                              memory_bits=bits)
+                              memory_bits=bits,
+                              **({} if restarts is None else {"restarts": restarts}))
     except OptimiseError as err:
         raise InputError(str(err)) from None
     summary = res.summary()

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..metrics import Reference, kl_divergence
+from ..metrics import Reference, kl_divergences
 from ..policies import RasterPolicy, mode_actuators
 from ..scenario import Scenario
 from ..sensors import Comparator, sensed_regions, sensor_pairs
@@ -31,6 +31,7 @@ from ..synthesis.memory_tables import (
     table_json,
 )
 from ..synthesis.optimise import (
+    EXACT_LIMIT,
     RESTARTS,
     TableMemo,
     TableObjective,
@@ -67,6 +68,7 @@ class SweepInputs:
     optimise_ideal: Reference | None = field(default=None, repr=False)  # P on those starts
     search_seed: int = 0  # the local search's seed (mixed with each design's id)
     restarts: int = RESTARTS
+    exact_limit: int = EXACT_LIMIT  # memoryless tables enumerated up to this many
     memory_exact_limit: int = MEMORY_EXACT_LIMIT  # Mealy tables enumerated up to this many
 
     @property
@@ -156,39 +158,48 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
     inputs' evaluation starts, in one compiled call. With ``memory_bits`` b > 0 the vectors
     are Mealy tables (:mod:`cyberfree.synthesis.memory_tables`, R·2^b positions) and each
     :attr:`ScoredTable.table` is (code, memory) → (mode, next memory)."""
-    scn = inputs.scenario
-    sensors = tuple(sensors)
-    starts = inputs.starts if starts is None else starts
-    gx, gy = scn.montecarlo.kl_grid
-    (x0, x1), (y0, y1) = scn.bounds
-    hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
     if memory_bits:
         tables = [mealy_table(codes, vec, memory_bits) for vec in vectors]
     else:
         tables = [{int(c): int(m) for c, m in zip(codes, vec, strict=True)} for vec in vectors]
-    runs = _table_runs(scn, sensors, codes, vectors, starts, hbox, memory_bits)
-    goal = scn.goal_state[:2]
-    alpha = scn.montecarlo.kl_alpha
-    n = len(starts)
-    scored = []
-    for table, (h, c, final, hist) in zip(tables, runs, strict=True):
-        scored.append(ScoredTable(
-            table=table, entropy_nats=h,
-            kl_nats=kl_divergence(inputs.ideal.histogram, hist, alpha),
-            mean_cost=float(c.mean()),
-            mean_cost_se=float(c.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0,
-            mean_final_distance=float(np.hypot(*(final[:, :2] - goal).T).mean())))
-    return scored
+    s = _table_scores(inputs, sensors, codes, vectors, starts, memory_bits, full=True)
+    return [ScoredTable(table=table, entropy_nats=s["entropy"][t], kl_nats=float(s["kl"][t]),
+                        mean_cost=float(s["cost"][t]), mean_cost_se=float(s["cost_se"][t]),
+                        mean_final_distance=float(s["final_distance"][t]))
+            for t, table in enumerate(tables)]
 
 
-#: one table's closed loop: graph entropy (nats), costs (n,), final states, histogram
-_Run = tuple[float, np.ndarray, np.ndarray, np.ndarray]
+def _table_scores(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
+                  vectors: Sequence[np.ndarray], starts: np.ndarray | None, memory_bits: int,
+                  *, full: bool) -> dict[str, np.ndarray]:
+    """Per table: entropy, KL to the inputs' ideal and mean cost (``full``: also the cost's
+    standard error and the mean final distance), each computed over all tables at once."""
+    scn = inputs.scenario
+    starts = inputs.starts if starts is None else starts
+    gx, gy = scn.montecarlo.kl_grid
+    (x0, x1), (y0, y1) = scn.bounds
+    hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
+    h, cost, final, hist = _table_arrays(scn, tuple(sensors), codes, vectors, starts, hbox,
+                                         memory_bits)
+    out = {"entropy": np.array(h, dtype=float),
+           "kl": kl_divergences(inputs.ideal.histogram, hist, scn.montecarlo.kl_alpha),
+           "cost": cost.mean(axis=1)}
+    if full:
+        n = len(starts)
+        goal = scn.goal_state[:2]
+        out["cost_se"] = cost.std(axis=1, ddof=1) / np.sqrt(n) if n > 1 else \
+            np.zeros(len(cost))
+        out["final_distance"] = np.hypot(final[:, :, 0] - goal[0],
+                                         final[:, :, 1] - goal[1]).mean(axis=1)
+    return out
 
 
-def _table_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarray,
-                vectors: Sequence[np.ndarray], starts: np.ndarray, hbox: np.ndarray,
-                memory_bits: int = 0) -> list[_Run]:
-    """Every table of a sensor set in one call of the cell model's generated scoring loop,
+def _table_arrays(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarray,
+                  vectors: Sequence[np.ndarray], starts: np.ndarray, hbox: np.ndarray,
+                  memory_bits: int = 0
+                  ) -> tuple[list[float], np.ndarray, np.ndarray, np.ndarray]:
+    """Every table of a sensor set in one call of the cell model's generated scoring loop:
+    per table its graph entropy (nats), costs (n,), final states and histogram,
     with the noise of the scenario's world; trajectory i draws its noise as start i, as
     :func:`cyberfree.metrics.evaluate` draws it. Mealy tables (``memory_bits`` > 0) run in
     the loop with memory, their transitions over (region, memory) nodes."""
@@ -235,8 +246,8 @@ def _table_runs(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarra
         if not full.any():
             break
         slots *= 4
-    return [(_entropy(k, pair_keys[t], pair_counts[t]), cost[t], final[t], hist[t])
-            for t in range(len(vectors))]
+    return [_entropy(k, pair_keys[t], pair_counts[t]) for t in range(len(vectors))], \
+        cost, final, hist
 
 
 def table_scorer(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
@@ -249,11 +260,9 @@ def table_scorer(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.n
     with_ideal = replace(inputs, ideal=ideal)
 
     def score(vectors: np.ndarray) -> TableScores:
-        scored = score_vectors(with_ideal, sensors, codes, list(vectors), starts,
-                               memory_bits=memory_bits)
-        return TableScores(np.array([s.mean_cost for s in scored]),
-                           np.array([s.kl_nats for s in scored]),
-                           np.array([s.entropy_nats for s in scored]))
+        s = _table_scores(with_ideal, sensors, codes, list(vectors), starts, memory_bits,
+                          full=False)
+        return TableScores(s["cost"], s["kl"], s["entropy"])
 
     return score
 
@@ -295,11 +304,11 @@ def optimise_sensor_set(inputs: SweepInputs, s_mask: int, sensors: Sequence[Comp
         start = vectors[t]
         if memory_bits:
             choices, start = memory_choices(choices, memory_bits), lift(start, memory_bits)
-        limit = {"limit": inputs.memory_exact_limit} if memory_bits else {}
+        limit = inputs.memory_exact_limit if memory_bits else inputs.exact_limit
         res = optimise_table(memo, choices, start, inputs.objective,
                              seed=design_seed(inputs.search_seed, s_mask << n_act | a_mask,
                                               memory_bits),
-                             restarts=inputs.restarts, **limit)
+                             restarts=inputs.restarts, limit=limit)
         key = res.vector.tobytes()
         if key not in index:
             index[key] = len(out)

@@ -153,7 +153,7 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
             budget: int | None = None, search_seed: int = 0,
             max_exhaustive: int = MAX_EXHAUSTIVE, tables: str = "projected",
             table_objective: TableObjective | None = None, table_seed: int = 0,
-            restarts: int | None = None,
+            restarts: int | None = None, exact_limit: int | None = None,
             memory_bits: str | int | Sequence[int] | None = None) -> ExploreResult:
     """Score every design of ``scn``'s space into ``out/designs.sqlite`` and rank its front.
 
@@ -174,9 +174,11 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
 
     ``tables="optimised"``: each design's table is the table optimiser's for
     ``table_objective`` (default cost) on the optimisation starts, from its projected table
-    (local search seeded by ``table_seed`` and the design's id, ``restarts`` random
-    restarts); it is then scored on the evaluation starts as a projected one is
-    (docs/explore.md §10). The store's identity records the table mode.
+    (every table scored when they number at most ``exact_limit``, default
+    :data:`~cyberfree.synthesis.optimise.EXACT_LIMIT`, else a local search seeded by
+    ``table_seed`` and the design's id, ``restarts`` random restarts); it is then scored
+    on the evaluation starts as a projected one is (docs/explore.md §10). The store's
+    identity records the table mode, the restarts, the limit and the optimisation starts.
 
     ``memory_bits`` (``"0,1,2"``; default 0 alone, today's store): every design exists once
     per bit count; those with b > 0 are Mealy designs whose tables are optimised for
@@ -196,6 +198,9 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     restarts = RESTARTS if restarts is None else int(restarts)
     if restarts < 0 or table_seed < 0:
         raise SensorError("restarts and the table seed must be ≥ 0")
+    exact_limit = EXACT_LIMIT if exact_limit is None else int(exact_limit)
+    if exact_limit < 1:
+        raise SensorError(f"--exact-limit must be an integer ≥ 1; got {exact_limit}")
     objs = parse_objectives(objectives)
     planned = space.size
     if search is None:
@@ -225,7 +230,7 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     table_run = {"tables": tables}
     if optimising:
         table_run |= {**table_objective.identity(), "table_seed": int(table_seed),
-                      "table_restarts": restarts, "table_exact_limit": EXACT_LIMIT,
+                      "table_restarts": restarts, "table_exact_limit": exact_limit,
                       "n_optimise": scn.montecarlo.optimise_starts,
                       "seeds_optimise": scn.seeds.optimise_seed}
     identity |= table_run
@@ -276,7 +281,8 @@ def _sweep(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
                                                         n=table_run["n_optimise"],
                                                         seed=table_run["seeds_optimise"]),
                          search_seed=table_run["table_seed"],
-                         restarts=table_run["table_restarts"])
+                         restarts=table_run["table_restarts"],
+                         exact_limit=table_run["table_exact_limit"])
     if search is not None:
         return _search(store, scn, space, objs, inputs, out, get_client, hardware=hardware,
                        page=page, progress=progress, t0=t0, algorithm=search, budget=budget,

@@ -1,6 +1,7 @@
 """What a memory bit buys: the best design with 0, 1 and 2 bits on named sensor sets.
 
-    python benchmarks/bench_memory_value.py [--dir DIR] [--reuse]
+    python benchmarks/bench_memory_value.py [--dir DIR] [--reuse] [--case CELL:DESIGN]
+        [--bits LIST]
 
 For the paper's low, medium and high designs on the paper cell and the low design on the
 Janus swimmer, with its receptor cap and heading-blind (examples/scenarios/janus_blind.toml),
@@ -9,7 +10,9 @@ runs
 objective cost, seed 0) and tabulates h, KL and J on the evaluation and fresh starts,
 gates + flip-flops and the command's wall time. The memoryless row's fresh scores are the
 ones a memory design records of the memoryless optimum it started from. ``--reuse`` reads
-the outputs already in DIR (same commands) instead of running them again.
+the outputs already in DIR (same commands) instead of running them again. ``--case`` (like
+``paper:high``) and ``--bits`` (like ``2``) run only those; their rows replace the same rows
+of the existing record and the others are kept.
 
 Writes benchmarks/memory_value.json and prints a Markdown table.
 """
@@ -28,7 +31,7 @@ HERE = Path(__file__).resolve().parent
 BLIND = HERE.parent / "examples" / "scenarios" / "janus_blind.toml"
 #: (label, scenario, sensors, bit counts)
 CASES = [("paper", "paper", "low", (0, 1, 2)), ("paper", "paper", "medium", (0, 1, 2)),
-         ("paper", "paper", "high", (0, 1)), ("janus", "janus", "low", (0, 1, 2)),
+         ("paper", "paper", "high", (0, 1, 2)), ("janus", "janus", "low", (0, 1, 2)),
          ("janus-blind", str(BLIND), "low", (0, 1, 2))]
 
 
@@ -47,9 +50,9 @@ def run(directory: Path, label: str, scenario: str, sensors: str, bits: int) -> 
     (directory / f"t_{stem}.txt").write_text(f"{time.perf_counter() - t0:.2f} s\n")
 
 
-def collect(directory: Path) -> list[dict]:
+def collect(directory: Path, cases=CASES) -> list[dict]:
     rows = []
-    for label, _, sensors, bit_counts in CASES:
+    for label, _, sensors, bit_counts in cases:
         docs = {}
         for b in bit_counts:
             p = directory / f"{_stem(label, sensors, b)}.json"
@@ -80,14 +83,29 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dir", type=Path, default=Path("memory-value"))
     ap.add_argument("--reuse", action="store_true")
+    ap.add_argument("--case", default=None, metavar="CELL:DESIGN")
+    ap.add_argument("--bits", default=None, metavar="LIST")
     args = ap.parse_args()
     args.dir.mkdir(parents=True, exist_ok=True)
+    bits = None if args.bits is None else {int(b) for b in args.bits.split(",")}
+    cases = [(label, scn, sensors, tuple(b for b in counts if bits is None or b in bits))
+             for label, scn, sensors, counts in CASES
+             if args.case is None or f"{label}:{sensors}" == args.case]
+    if not cases:
+        sys.exit(f"--case {args.case}: not one of "
+                 f"{', '.join(f'{c[0]}:{c[2]}' for c in CASES)}")
     if not args.reuse:
-        for label, scenario, sensors, bit_counts in CASES:
+        for label, scenario, sensors, bit_counts in cases:
             for b in bit_counts:
                 run(args.dir, label, scenario, sensors, b)
-    rows = collect(args.dir)
-    (HERE / "memory_value.json").write_text(json.dumps(rows, indent=2) + "\n")
+    record = HERE / "memory_value.json"
+    fresh = {(r["cell"], r["design"], r["memory_bits"]): r for r in collect(args.dir, cases)}
+    kept = json.loads(record.read_text()) if record.exists() and fresh and \
+        (args.case or bits) else []
+    merged = {(r["cell"], r["design"], r["memory_bits"]): r for r in kept} | fresh
+    order = [(c[0], c[2], b) for c in CASES for b in c[3]]
+    rows = [merged[k] for k in order if k in merged]
+    record.write_text(json.dumps(rows, indent=2) + "\n")
     print("| cell | design | bits | h | KL | J | fresh KL | fresh J | gates + FF | s |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:

@@ -121,10 +121,11 @@ def test_export_of_a_memory_design_is_scored_by_score(memory_store, tiny, tmp_pa
 
 
 def test_resume_with_other_bit_counts_is_refused(memory_store, tiny, reference):
-    for bits in ("0", "0,1,2"):
+    # the bit counts are named first, whatever else differs (here the table mode too)
+    for bits, tables in (("0", "projected"), ("0,1,2", "optimised")):
         with pytest.raises(StoreError, match="memory_bits: stored") as err:
             explore(tiny, memory_store.out, workers=1, reference=reference,
-                    tables="optimised", memory_bits=bits, **LIBRARY)
+                    tables=tables, memory_bits=bits, **LIBRARY)
         assert "\n" not in str(err.value)
 
 

@@ -203,3 +203,30 @@ def test_a_janus_search_from_the_command_line(tmp_path, janus, reference):
     data = json.loads(res.stdout)
     assert data["designs"] == 45 and data["search"]["visited"] == 45
     assert all(d.split(":")[1] in ("1", "2", "1,2") for g in data["front"] for d in g["designs"])
+
+
+def test_a_janus_sweep_with_memory_exports_and_scores_its_mealy_designs(tmp_path, janus,
+                                                                        reference):
+    """``--memory-bits 0,1`` on the swimmer: every design once per bit count, a Mealy
+    design never worse than its memoryless sibling on the optimisation starts, and an
+    exported one scored by ``cyberfree score`` as stored."""
+    scn = janus.with_changes(montecarlo={"n_optimise": 48})
+    out = tmp_path / "memory"
+    res = explore(scn, out, sensors="1/2,1/5", workers=1, reference=reference,
+                  hardware=False, page=False, tables="optimised", memory_bits="0,1",
+                  restarts=1)
+    assert res.designs == 2 * 3 * 3
+    import sqlite3
+
+    with sqlite3.connect(out / "designs.sqlite") as conn:
+        rows = conn.execute("SELECT sensors, actuators, memory_bits, optimise_mean_cost, "
+                            "mean_cost FROM designs").fetchall()
+    by = {(s, a, b): (o, c) for s, a, b, o, c in rows}
+    assert all(by[(s, a, 1)][0] <= by[(s, a, 0)][0] for s, a, b in by if b == 0)
+    built = export_stored(out, "1/2,1/5:1,2:1", tmp_path / "hw")
+    assert built["memory_bits"] == 1
+    (tmp_path / "scn.toml").write_text(scn.to_toml())
+    scored = CliRunner().invoke(main, ["score", str(tmp_path / "hw" / "design.json"),
+                                       "--scenario", str(tmp_path / "scn.toml"), "--json"])
+    assert scored.exit_code == 0, scored.output
+    assert json.loads(scored.output)["mean_cost"] == by[("1/2,1/5", "1,2", 1)][1]

@@ -167,6 +167,8 @@ def test_design_optimise_scores_as_the_built_design(files, tmp_path):
     (["--table-objective", "cost+kl", "--weight", "-1"], "--weight"),
     (["--weight", "3"], "--weight"),
     (["--sensors", "medium", "--exact"], "--exact"),
+    (["--restarts", "-1"], "--restarts"),
+    (["--n-optimise", "0"], "--n-optimise"),
 ])
 def test_bad_input_is_one_line_and_exit_2(files, tmp_path, args, word):
     base = ["design", "optimise", "--scenario", files / "small.toml", "--out", tmp_path / "o"]
@@ -207,6 +209,12 @@ def test_explore_optimised_compare_and_refused_resume(files, tiny, tmp_path):
         again = run("explore", "--out", store, "--tables", mode, *common)
         assert again.exit_code == 2 and len(again.output.strip().splitlines()) == 1
         assert "tables" in again.output
+    # the search's options are the store's identity too; they need optimised tables
+    again = run("explore", "--out", opt, "--tables", "optimised", "--exact-limit", "5", *common)
+    assert again.exit_code == 2 and "table_exact_limit" in again.output
+    again = run("explore", "--out", tmp_path / "none", "--restarts", "1", *common)
+    assert again.exit_code == 2 and len(again.output.strip().splitlines()) == 1
+    assert "--restarts" in again.output and not (tmp_path / "none").exists()
     # export builds the stored (optimised) table and reproduces its scores
     exp = run("export", opt, "--design", "1/2,1/5:1,4", "--out", tmp_path / "exp", "--json")
     assert exp.exit_code == 0, exp.output

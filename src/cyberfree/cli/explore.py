@@ -223,7 +223,9 @@ def compare_command(first, second, objectives, figure, as_json) -> None:
     click.echo(f"objectives {','.join(res['objectives'])}; normalised on the union's ideal "
                "and nadir, reference point 1.1")
     for rec, other in zip(res["stores"], res["stores"][::-1], strict=True):
-        click.echo(f"  {rec['store']} ({rec['tables']} tables): hypervolume "
+        bits = rec.get("memory_bits", [0])
+        axis = "" if bits == [0] else f", memory bits {','.join(map(str, bits))}"
+        click.echo(f"  {rec['store']} ({rec['tables']} tables{axis}): hypervolume "
                    f"{rec['hypervolume']:.4f}, {rec['front_designs']} front designs, "
                    f"{rec['dominated_by_other']} dominated by {other['store']}")
     click.echo(f"figure: {res['figure']}")

@@ -74,7 +74,7 @@ ROW_FIELDS = ("id", "sensors", "actuators", "n_sensors", "n_actuators", "regions
 
 
 #: identity keys a store of an earlier version lacks, and the value it had
-IDENTITY_DEFAULTS: dict[str, Any] = {"tables": "projected", "memory_bits": [0]}
+IDENTITY_DEFAULTS: dict[str, Any] = {"memory_bits": [0], "tables": "projected"}
 
 
 class StoreError(ValueError):
@@ -193,7 +193,10 @@ class Store:
     def _check_identity(path: Path, identity: Mapping[str, Any], stored: Mapping[str, str]
                         ) -> None:
         keys = json.loads(stored.get("identity", "[]"))
-        for key in [*keys, *(k for k in identity if k not in keys)]:
+        keys = [*keys, *(k for k in identity if k not in keys)]
+        # the options a user names first (a memory axis, the table mode), then what follows
+        first = [k for k in IDENTITY_DEFAULTS if k in keys]
+        for key in [*first, *(k for k in keys if k not in first)]:
             old = json.loads(stored[key]) if key in stored else IDENTITY_DEFAULTS.get(key)
             new = identity.get(key, IDENTITY_DEFAULTS.get(key))
             if old != new:
@@ -251,7 +254,7 @@ class Store:
         projected ones) and, for optimised tables, the objective, weight and seeds."""
         run = self.run_values()
         keys = ("table_objective", "table_weight", "table_seed", "n_optimise",
-                "seeds_optimise", "memory_bits")
+                "seeds_optimise", "table_restarts", "table_exact_limit", "memory_bits")
         return {"tables": run.get("tables", IDENTITY_DEFAULTS["tables"]),
                 **{k: run[k] for k in keys if k in run}}
 

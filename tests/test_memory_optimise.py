@@ -167,6 +167,16 @@ def test_memory_out(tiny, tmp_path):
                files / "policy.npz", "--out", out, "--json")
     assert res.exit_code == 0, res.output
     assert (out / "design.json").is_file() and (out / "tables.json").is_file()
-    assert json.loads((out / "tables.json").read_text())["memory_bits"] == 1
+    assert (out / "tables.png").is_file()
+    tables = json.loads((out / "tables.json").read_text())
+    assert tables["memory_bits"] == 1
+    # the (cost, KL) front of the Mealy tables: non-dominated, both optima placed against it
+    pts = [(e["mean_cost"], e["kl_nats"]) for e in tables["front"]]
+    assert pts and all(len(v) == 2 for e in tables["front"] for v in e["memory_table"].values())
+    assert not any(a[0] <= b[0] and a[1] <= b[1] and a != b for a in pts for b in pts)
+    for key in ("optimised", "memoryless"):
+        assert tables[key]["dominated_by"] >= 0
+        assert tables[key]["on_front"] == (tables[key]["dominated_by"] == 0)
     s = json.loads(res.output)
+    assert s["front_tables"] == len(pts)
     assert 0 <= s["flip_flops"] <= 1 and s["gates"] is not None and s["memory_bits"] == 1

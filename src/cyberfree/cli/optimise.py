@@ -129,7 +129,8 @@ def _echo_memory(summary: dict, out: Path | None) -> None:
     opt, plain = summary["optimisation"], summary["memoryless"]
     click.echo(f"sensors {', '.join(summary['sensors'])}: {summary['regions']} regions x "
                f"{summary['memory_states']} memory states, {opt['tables']:,} tables, "
-               f"{opt['method']} ({opt['tables_scored']:,} scored)")
+               f"{opt['method']} ({opt['tables_scored']:,} scored); "
+               f"{summary['front_tables']} tables on the (cost, KL) front")
     for label, ev, fr in (
             (f"{summary['memory_bits']}-bit ({opt['objective']})",
              summary, summary["fresh"]),

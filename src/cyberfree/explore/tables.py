@@ -23,7 +23,7 @@ from ..metrics import ideal_reference
 from ..policies import Policy
 from ..scenario import Scenario
 from ..sensors import parse_sensors, sensed_regions
-from ..synthesis.memory_tables import check_memory_bits, lift, memory_choices
+from ..synthesis.memory_tables import check_memory_bits, lift, mealy_table, memory_choices
 from ..synthesis.memory_tables import table_json as _memory_json
 from ..synthesis.optimise import (
     EXACT_LIMIT,
@@ -149,7 +149,12 @@ def optimise_design(scn: Scenario, sensors: str | Sequence[str],
     }
     files: dict[str, Path] = {}
     if out is not None:
-        files = _write(Path(out), design, tables, figures=figures)
+        files = _write(Path(out), tables, {
+            "projected (Alg. 2)": (tables["projected"]["mean_cost"],
+                                   tables["projected"]["kl_nats"]),
+            f"optimised ({tables['objective']})": (tables["optimised"]["mean_cost"],
+                                                   tables["optimised"]["kl_nats"])},
+            figures=figures)
         design = replace(design, files=write_design(design, out, figures=figures))
         files |= dict(design.files)
     return OptimisedDesign(design, tables, files)
@@ -209,22 +214,23 @@ class _Setup:
                              memory_bits))
 
 
-def _write(out: Path, design, tables: dict, *, figures: bool) -> dict[str, Path]:
-    """tables.json and its figure (before design.json, which marks a complete set)."""
+def _write(out: Path, tables: dict, marks: dict[str, tuple[float, float]], *,
+           figures: bool) -> dict[str, Path]:
+    """tables.json and its figure, the front with ``marks`` (label → (cost, KL)) on it;
+    before design.json, which marks a complete set."""
     from ..figures.common import save_figure
     from ..figures.tables import table_front_figure
     from ..io import write_json
 
     files = {"tables": write_json(out / TABLES_FILE, tables)}
     if figures:
+        states = tables.get("memory_bits", 0)
         fig = table_front_figure(
             [e["mean_cost"] for e in tables["front"]], [e["kl_nats"] for e in tables["front"]],
-            {"projected (Alg. 2)": (tables["projected"]["mean_cost"],
-                                    tables["projected"]["kl_nats"]),
-             f"optimised ({tables['objective']})": (tables["optimised"]["mean_cost"],
-                                                    tables["optimised"]["kl_nats"])},
+            marks,
             f"{','.join(tables['sensors'])} : {','.join(map(str, tables['actuators']))} — "
-            f"{tables['tables']:,} tables, {design.projection.n_regions} regions")
+            f"{tables['tables']:,} tables, {tables['regions']} regions"
+            + (f" × {1 << states} memory states" if states else ""))
         for p in save_figure(fig, out / "tables", formats=("png",)):
             files["tables_figure"] = p
     return files
@@ -272,7 +278,7 @@ class MemoryDesign:
                 "evaluation_value": t["optimised"]["evaluation_value"],
                 "fresh": t["optimised"]["fresh"], "fresh_value": t["optimised"]["fresh_value"],
                 "memoryless": t["memoryless"], "projected": t["projected"],
-                "front_tables": None,
+                "front_tables": len(t["front"]),
                 "files": {k: str(v) for k, v in self.files.items()}}
 
 
@@ -304,7 +310,7 @@ def optimise_memory_design(scn: Scenario, sensors: str | Sequence[str],
     setup = _Setup.of(scn, sensors, actuators, reference, exact, limit, bits)
     comps, codes, inputs = setup.comps, setup.codes, setup.inputs
     on_opt0, on_eval0 = setup.scorers()
-    on_opt, _ = setup.scorers(bits)
+    on_opt, on_eval = setup.scorers(bits)
     # the memoryless optimum, as optimise_design finds it
     projection = project(scn, setup.ref, comps, setup.modes)
     projected = np.array([projection.history[0][int(c)] for c in codes], dtype=np.int64)
@@ -338,6 +344,16 @@ def optimise_memory_design(scn: Scenario, sensors: str | Sequence[str],
                                                                  opt_s.kl[best])),
               "chosen_by": "evaluation-start value of the table objective"}
     k0 = next(k for k, c in enumerate(cands) if np.array_equal(c, start))
+    # the (cost, KL) Pareto set of the Mealy tables on the evaluation starts (NSGA-II above
+    # the limit), the lifted start and the local optima in its first population
+    front = table_front(on_eval, choices, start, seed=seed, limit=limit, seeds=cands)
+
+    def mealy_entry(vector: np.ndarray, k: int) -> dict:
+        return {"memory_table": _memory_json(mealy_table(codes, vector, bits), bits),
+                "mean_cost": float(front.scores.cost[k]), "kl_nats": float(front.scores.kl[k]),
+                "entropy_nats": float(front.scores.entropy[k])}
+
+    fc, fk = front.scores.cost, front.scores.kl
     tables = {
         "sensors": [c.name for c in comps],
         "actuators": list(setup.space.actuators), "modes": list(setup.modes),
@@ -347,8 +363,12 @@ def optimise_memory_design(scn: Scenario, sensors: str | Sequence[str],
         "fresh_starts": {"n": int(inputs.n_eval), "seed": int(fresh_seed)},
         "optimisation_starts": record["optimisation_starts"],
         "projected": _entry(codes, projected, marks, 0),
+        "front_method": "exact" if front.exact else "nsga2",
+        "tables_scored": front.tables_scored, **({"nsga2": front.extra} if front.extra else {}),
+        "front": [mealy_entry(front.tables[k], k) for k in range(len(front.tables))],
         "memoryless": {"table": {str(c): m for c, m in _as_table(codes, plain.vector).items()},
                        "optimisation": plain.record(),
+                       **_place((on_e[k0].mean_cost, on_e[k0].kl_nats), fc, fk),
                        "evaluation": _scores(on_e[k0]), "fresh": _scores(on_f[k0]),
                        "evaluation_value": float(values[k0]), "fresh_value": float(fvals[k0])},
         "candidates": [{"memory_table": _memory_json(on_e[k].table, bits),
@@ -357,6 +377,7 @@ def optimise_memory_design(scn: Scenario, sensors: str | Sequence[str],
                         "evaluation_value": float(values[k]), "fresh_value": float(fvals[k])}
                        for k in range(len(cands))],
         "optimised": {"memory_table": _memory_json(on_e[best].table, bits),
+                      **_place((on_e[best].mean_cost, on_e[best].kl_nats), fc, fk),
                       "optimisation": record, "evaluation": _scores(on_e[best]),
                       "evaluation_value": float(values[best]), "fresh": _scores(on_f[best]),
                       "fresh_value": float(fvals[best])},
@@ -373,11 +394,15 @@ def _build_memory(scn: Scenario, projection, table: dict, bits: int, tables: dic
                   figures: bool, bench: bool) -> MemoryDesign:
     """The Mealy design built and written (the design builder's files, ``tables.json``
     first: design.json marks a complete set)."""
-    from ..io import write_json
     from ..stages.sensors import table_design
 
     out = Path(out)
-    files = {"tables": write_json(out / TABLES_FILE, tables)}
+    files = _write(out, tables, {
+        f"memoryless optimum ({tables['objective']})": tuple(
+            tables["memoryless"]["evaluation"][k] for k in ("mean_cost", "kl_nats")),
+        f"{bits}-bit optimum ({tables['objective']})": tuple(
+            tables["optimised"]["evaluation"][k] for k in ("mean_cost", "kl_nats"))},
+        figures=figures)
     name = ",".join(tables["sensors"]) + f" ({bits}-bit memory)"
     design = table_design(scn, projection, table, name=name, design_table="optimised",
                           reference=ideal_reference(scn, "mpc"),

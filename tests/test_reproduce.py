@@ -7,7 +7,14 @@ from click.testing import CliRunner
 
 from cyberfree import paper_scenario
 from cyberfree.cli import main
-from cyberfree.reproduce import MARKER, OutputDirError, _seeded, run_reproduction
+from cyberfree.reproduce import (
+    MARKER,
+    OutputDirError,
+    _expected_steps,
+    _Progress,
+    _seeded,
+    run_reproduction,
+)
 
 SECTIONS = {"controllers", "actuation_first", "sensors", "projections", "sensing_first",
             "paper_comparison", "timing"}
@@ -37,8 +44,17 @@ def test_outputs_of_a_quick_reproduction(quick_reproduction):
 
 
 def test_same_seed_same_metrics(quick_reproduction, tmp_path):
+    calls = []
     again = run_reproduction(paper_scenario(), tmp_path / "again", quick=True,
-                             echo=lambda _m: None)
+                             echo=lambda _m: None, bar=lambda *c: calls.append(c))
+    # the bar: every stage from 0 to its end (done = total), and the counts kept for the
+    # next run's totals
+    ends = {label: done for label, done, total in calls if done == total}
+    assert list(ends) == ["controllers", "actuation", "sensors", "sensing", "noise"]
+    assert all(n > 0 for n in ends.values())
+    assert [c for c in calls if c[1] == 0] == [(k, 0, None) for k in ends] or \
+        all(c[2] is not None for c in calls)
+    assert _expected_steps(_seeded(paper_scenario(), None, quick=True), True) == ends
     a = json.loads((quick_reproduction.out / "metrics.json").read_text())
     b = json.loads((again.out / "metrics.json").read_text())
     a.pop("timing")
@@ -91,3 +107,17 @@ def test_reproduction_of_another_cell(tmp_path):
     assert set(m["projections"]) == {"medium", "high"}
     assert set(m["sensing_first"]["projections"]) == {"1,2,3,4", "1,2,3", "1,4"}
     assert rep.report.is_file()
+
+
+def test_stage_bar_totals_come_from_the_last_run():
+    calls, lines = [], []
+    progress = _Progress(lines.append, 2, lambda *c: calls.append(c), {"a": 2})
+    progress.start("first stage", "a")
+    for msg in ("x", "y", "z"):  # one step more than last time: the total grows with it
+        progress(msg)
+    progress.start("second stage", "b")  # never run before: no total
+    progress("w")
+    progress.close()
+    assert calls == [("a", 0, 2), ("a", 1, 2), ("a", 2, 2), ("a", 3, 3), ("a", 3, 3),
+                     ("b", 0, None), ("b", 1, None), ("b", 1, 1)]
+    assert progress.steps == {"a": 3, "b": 1} and lines[0] == "[1/2] first stage"

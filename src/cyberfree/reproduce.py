@@ -79,8 +79,11 @@ def _seeded(scn: Scenario, offset: int | None, quick: bool) -> Scenario:
 
 
 def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
-                     quick: bool = False, echo: Callable[[str], None] = print) -> Reproduction:
-    """Run every stage on ``scn`` and write figures, ``metrics.json`` and the report.
+                     quick: bool = False, echo: Callable[[str], None] = print,
+                     bar: StageBar | None = None) -> Reproduction:
+    """Run every stage on ``scn`` and write figures, ``metrics.json`` and the report;
+    ``echo`` gets a line per stage step, ``bar`` (if given) each stage's steps done and
+    expected (``cyberfree reproduce`` draws them as progress bars with an ETA).
 
     The outputs are assembled in a temporary directory beside ``out`` and moved into place
     at the end, so an interrupted run leaves no half-written report; Ctrl-C raises
@@ -93,7 +96,7 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     work = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
     try:
         with figure_formats(*((("png",), 70) if quick else (("png", "svg"), 130))):
-            rep = _run_stages(scn, work, echo, quick)
+            rep = _run_stages(scn, work, echo, quick, bar)
         (work / MARKER).write_text("cyberfree reproduction\n")
         if out.exists():
             shutil.rmtree(out)  # only ever a previous reproduction (checked above)
@@ -111,27 +114,91 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     return rep
 
 
-class _Progress:
-    """One line per stage step: stage name, elapsed time, what it is doing."""
+#: a stage's progress: (stage, steps done, steps expected or None)
+StageBar = Callable[[str, int, "int | None"], None]
+#: the steps each stage reported in the last complete reproduction of a scenario
+STEPS_FILE = "reproduce-steps.json"
 
-    def __init__(self, echo: Callable[[str], None], n_stages: int) -> None:
+
+class _Progress:
+    """One line per stage step: stage name, elapsed time, what it is doing; with ``bar``,
+    each stage's steps against those the last reproduction of the scenario reported (so a
+    bar can show an ETA; None on a first run)."""
+
+    def __init__(self, echo: Callable[[str], None], n_stages: int, bar: StageBar | None = None,
+                 expected: dict[str, int] | None = None) -> None:
         self.echo = echo
         self.n = n_stages
         self.k = 0
         self.t0 = time.perf_counter()
         self.stage = ""
+        self.label = ""
+        self.bar = bar
+        self.expected = expected or {}
+        self.steps: dict[str, int] = {}
 
-    def start(self, name: str) -> None:
+    def start(self, name: str, label: str) -> None:
+        self._finish()
         self.k += 1
-        self.stage = name
+        self.stage, self.label = name, label
+        self.steps[label] = 0
         self.echo(f"[{self.k}/{self.n}] {name}")
+        if self.bar:
+            self.bar(label, 0, self.expected.get(label))
 
     def __call__(self, message: str) -> None:
         self.echo(f"      {time.perf_counter() - self.t0:6.1f} s  {self.stage}: {message}")
+        self.steps[self.label] += 1
+        if self.bar:
+            n = self.steps[self.label]
+            want = self.expected.get(self.label)
+            self.bar(self.label, n, None if want is None else max(want, n))
+
+    def _finish(self) -> None:
+        """The running stage's bar at its end: done, whatever was expected."""
+        if self.bar and self.label:
+            self.bar(self.label, self.steps[self.label], self.steps[self.label])
+
+    def close(self) -> None:
+        self._finish()
 
 
-def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: bool = False
-                ) -> Reproduction:
+def _steps_key(scn: Scenario, quick: bool) -> str:
+    return f"{scn.fingerprint}:{'quick' if quick else 'full'}"
+
+
+def _expected_steps(scn: Scenario, quick: bool) -> dict[str, int]:
+    """The steps per stage of the last complete reproduction of ``scn`` here, if any."""
+    import json
+
+    from .cache import cache_dir
+
+    try:
+        return dict(json.loads((cache_dir() / STEPS_FILE).read_text())[_steps_key(scn, quick)])
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def _save_steps(scn: Scenario, quick: bool, steps: dict[str, int]) -> None:
+    import json
+
+    from .cache import cache_dir
+
+    path = cache_dir() / STEPS_FILE
+    try:
+        known = json.loads(path.read_text())
+    except (OSError, ValueError):
+        known = {}
+    known = known if isinstance(known, dict) else {}
+    known[_steps_key(scn, quick)] = steps
+    try:
+        write_json(path, known)
+    except OSError:  # a read-only cache costs the next run its ETA, nothing else
+        pass
+
+
+def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: bool = False,
+                bar: StageBar | None = None) -> Reproduction:
     from .report import write_report
     from .report.comparison import paper_comparison
     from .stages import actuation_first, sensing_first, sensors
@@ -140,7 +207,7 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
     metrics: dict = {"scenario": scn.name, "fingerprint": scn.fingerprint}
     figures: dict[str, list[Path]] = {}
     fig_dir = work / "figures"
-    progress = _Progress(echo, 5)
+    progress = _Progress(echo, 5, bar, _expected_steps(scn, quick) if bar else None)
 
     def timed(name: str, fn, *args, **kwargs):
         t = time.perf_counter()
@@ -148,31 +215,31 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
         timing[name] = round(time.perf_counter() - t, 3)
         return out
 
-    progress.start("ideal and null controllers")
+    progress.start("ideal and null controllers", "controllers")
     metrics["controllers"], figs = timed("controllers", _controllers_stage, scn, fig_dir,
                                          progress)
     figures |= figs
 
-    progress.start("actuation first")
+    progress.start("actuation first", "actuation")
     af_metrics, figs, af_result = timed(
         "actuation_first", actuation_first.run_stage, scn, fig_dir, progress,
         progress=lambda msg: None if " try gamma=" in msg else progress(msg))  # iterates only
     metrics["actuation_first"] = af_metrics
     figures |= figs
 
-    progress.start("sensors: library, projections, hardware")
+    progress.start("sensors: library, projections, hardware", "sensors")
     metrics["sensors"], metrics["projections"], figs = timed(
         "sensors", sensors.run_stage, scn, af_result.final, fig_dir, work / "hardware",
         progress, max_rounds=3 if quick else 10)
     figures |= figs
 
-    progress.start("sensing first: continuous locations, actuator projections")
+    progress.start("sensing first: continuous locations, actuator projections", "sensing")
     metrics["sensing_first"], figs = timed(
         "sensing_first", sensing_first.run_stage, scn, fig_dir, work / "hardware", progress,
         actuation_first_metrics=metrics["projections"], **({"max_sweeps": 2} if quick else {}))
     figures |= figs
 
-    progress.start("a noisy world: robustness curves and broken actuators")
+    progress.start("a noisy world: robustness curves and broken actuators", "noise")
     from .stages import noise as noise_stage
 
     metrics["noise"], figs = timed(
@@ -184,11 +251,13 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
         _move_seconds(metrics[section], timing, section)
     metrics["paper_comparison"] = paper_comparison(metrics)
 
+    progress.close()
     metrics["timing"] = timing
     write_json(work / "metrics.json", metrics)
     rep = Reproduction(out=work, metrics=metrics, figures=figures)
     write_report(rep.out, rep.metrics, rep.figures, scn)
     echo(f"done in {time.perf_counter() - progress.t0:.1f} s")
+    _save_steps(scn, quick, progress.steps)
     return rep
 
 

@@ -13,6 +13,7 @@ from ..scenario import load_scenario
 from ._common import (
     InputError,
     OneLineErrors,
+    PhaseBar,
     check_out_dir,
     dump,
     scenario_option,
@@ -172,7 +173,9 @@ def reproduce(out, seed, quick, scenario) -> None:
         raise InputError(f"--seed {seed}: every scenario seed plus the offset must be in "
                          f"0..2^63-1; the seeds are {seeds}")
     try:
-        result = run_reproduction(scn, out, seed=seed, quick=quick, echo=click.echo)
+        with PhaseBar() as bar:  # a bar per stage on stderr, its ETA from the last run
+            result = run_reproduction(scn, out, seed=seed, quick=quick, echo=click.echo,
+                                      bar=bar)
     except OutputDirError as err:
         raise InputError(str(err)) from None
     click.echo("\n" + result.summary_text())

@@ -95,3 +95,52 @@ class OneLineErrors(click.Group):
             click.echo("Aborted!", err=True)
             sys.exit(1)
         sys.exit(rv if isinstance(rv, int) else 0)
+
+
+class PhaseBar:
+    """A rich progress bar per phase on stderr (explore's designs, fresh seed and hardware;
+    reproduce's stages), each with its count, elapsed time and ETA; ``rated`` phases also
+    show designs per second. Called as ``bar(phase, done, total)``; total None: unknown."""
+
+    def __init__(self, rated: tuple[str, ...] = ()):
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.progress = Progress(
+            TextColumn("{task.description:>11}"), BarColumn(bar_width=20), MofNCompleteColumn(),
+            TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TextColumn("ETA"),
+            TimeRemainingColumn(), console=Console(stderr=True), transient=False)
+        self.tasks: dict[str, int] = {}
+        self.first: dict[str, tuple[float, int]] = {}
+        self.rated = rated
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.tasks:  # started by the first report: a refused input prints no bar
+            self.progress.__exit__(*exc)
+        return False
+
+    def __call__(self, what: str, done: int, total: int | None, note: str = "") -> None:
+        import time
+
+        if not self.tasks:
+            self.progress.__enter__()
+        if what not in self.tasks:
+            self.tasks[what] = self.progress.add_task(what, total=total, completed=done,
+                                                      rate="")
+            self.first[what] = (time.perf_counter(), done)
+            return
+        t0, d0 = self.first[what]
+        dt = time.perf_counter() - t0
+        rate = f"{(done - d0) / dt:,.0f} designs/s" if dt > 0 and what in self.rated else ""
+        self.progress.update(self.tasks[what], completed=done, total=total,
+                             rate=f"{note}  {rate}" if note else rate)

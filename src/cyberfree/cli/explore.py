@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from ..scenario import load_scenario
-from ._common import InputError, dump, json_option, scenario_option, user_errors
+from ._common import InputError, PhaseBar, dump, json_option, scenario_option, user_errors
 from .optimise import (
     exact_limit_option,
     n_optimise_option,
@@ -17,53 +17,6 @@ from .optimise import (
     table_objective_option,
     weight_option,
 )
-
-
-class _Bar:
-    """A rich progress bar per phase (designs, fresh seed, hardware) on stderr."""
-
-    def __init__(self):
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        self.progress = Progress(
-            TextColumn("{task.description:>11}"), BarColumn(bar_width=20), MofNCompleteColumn(),
-            TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TextColumn("ETA"),
-            TimeRemainingColumn(), console=Console(stderr=True), transient=False)
-        self.tasks: dict[str, int] = {}
-        self.first: dict[str, tuple[float, int]] = {}
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        if self.tasks:  # started by the first report: a refused input prints no bar
-            self.progress.__exit__(*exc)
-        return False
-
-    def __call__(self, what: str, done: int, total: int, note: str = "") -> None:
-        import time
-
-        if not self.tasks:
-            self.progress.__enter__()
-        if what not in self.tasks:
-            self.tasks[what] = self.progress.add_task(what, total=total, completed=done,
-                                                      rate="")
-            self.first[what] = (time.perf_counter(), done)
-            return
-        t0, d0 = self.first[what]
-        dt = time.perf_counter() - t0
-        rate = f"{(done - d0) / dt:,.0f} designs/s" if dt > 0 and what in (
-            "designs", "generations") else ""
-        self.progress.update(self.tasks[what], completed=done,
-                             rate=f"{note}  {rate}" if note else rate)
 
 
 @click.command("explore")
@@ -141,7 +94,7 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
         raise InputError("--budget is for --search; an exhaustive sweep scores every design")
     ref = reference_or_none(reference)
     try:
-        with _Bar() as bar:
+        with PhaseBar(rated=("designs", "generations")) as bar:
             result = explore(scn, out, sensors=sensors, actuators=actuators,
                              max_sensors=max_sensors, max_actuators=max_actuators,
                              objectives=objectives, workers=workers, scheduler=scheduler,

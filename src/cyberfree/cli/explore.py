@@ -87,7 +87,8 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
             and not any(bits):
         raise InputError("--restarts, --n-optimise and --exact-limit are for --tables "
                          "optimised or --memory-bits > 0")
-    scn, restarts = search_options(load_scenario(scenario), restarts, n_optimise)
+    search_opts = search_options(restarts, n_optimise)
+    scn = load_scenario(scenario)
     if workers is not None and workers < 1:
         raise InputError(f"--workers must be at least 1; got {workers}")
     if budget is not None and search is None:
@@ -101,7 +102,7 @@ def explore_command(out, scenario, sensors, actuators, max_sensors, max_actuator
                              reference=ref, progress=bar, search=search, budget=budget,
                              search_seed=search_seed, max_exhaustive=max_exhaustive,
                              tables=tables, table_objective=objective, memory_bits=bits,
-                             restarts=restarts, exact_limit=exact_limit)
+                             exact_limit=exact_limit, **search_opts)
     except (StoreError, EngineError, EngineLost) as err:  # also a second writer, a lost engine
         raise InputError(str(err)) from None
     if as_json:

@@ -41,16 +41,16 @@ exact_limit_option = click.option(
          "(default 100000).")
 
 
-def search_options(scn, restarts: int | None, n_optimise: int | None):
-    """The scenario with ``--n-optimise`` applied, and the restarts; one line, exit 2, on a
-    negative restart count or fewer than one optimisation start."""
+def search_options(restarts: int | None, n_optimise: int | None) -> dict:
+    """The table search's options given (keyword arguments of ``optimise_design`` and
+    ``explore``); one line, exit 2, on a negative restart count or fewer than one
+    optimisation start."""
     if restarts is not None and restarts < 0:
         raise InputError(f"--restarts must be an integer ≥ 0; got {restarts}")
-    if n_optimise is None:
-        return scn, restarts
-    if n_optimise < 1:
+    if n_optimise is not None and n_optimise < 1:
         raise InputError(f"--n-optimise must be an integer ≥ 1; got {n_optimise}")
-    return scn.with_changes(montecarlo={"n_optimise": n_optimise}), restarts
+    return {k: v for k, v in (("restarts", restarts), ("n_optimise", n_optimise))
+            if v is not None}
 
 
 @click.command("optimise")
@@ -90,7 +90,8 @@ def optimise_command(sensors, actuators, table_obj, weight, seed, exact, referen
         bits = check_memory_bits(memory_bits)
     except OptimiseError as err:
         raise InputError(str(err)) from None
-    scn, restarts = search_options(load_scenario(scenario), restarts, n_optimise)
+    search = search_options(restarts, n_optimise)
+    scn = load_scenario(scenario)
     parse_sensors(sensors, scn)
     if seed < 0:
         raise InputError(f"--seed must be ≥ 0; got {seed}")
@@ -99,8 +100,7 @@ def optimise_command(sensors, actuators, table_obj, weight, seed, exact, referen
     try:
         res = optimise_design(scn, sensors, actuators, objective=objective, seed=seed,
                               exact=True if exact else None, reference=ref, out=out,
-                              memory_bits=bits,
-                              **({} if restarts is None else {"restarts": restarts}))
+                              memory_bits=bits, **search)
     except OptimiseError as err:
         raise InputError(str(err)) from None
     summary = res.summary()

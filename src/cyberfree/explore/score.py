@@ -69,6 +69,7 @@ class SweepInputs:
     search_seed: int = 0  # the local search's seed (mixed with each design's id)
     restarts: int = RESTARTS
     exact_limit: int = EXACT_LIMIT  # memoryless tables enumerated up to this many
+    n_optimise: int | None = None  # optimisation starts (None: the scenario's n_optimise)
     memory_exact_limit: int = MEMORY_EXACT_LIMIT  # Mealy tables enumerated up to this many
 
     @property
@@ -77,9 +78,11 @@ class SweepInputs:
 
     @property
     def optimise_starts(self) -> np.ndarray:
-        """The optimiser's own starts (``[seeds] optimise``, ``[montecarlo] n_optimise``)."""
+        """The optimiser's own starts (``[seeds] optimise``; ``n_optimise`` of them, by
+        default the scenario's ``[montecarlo] n_optimise``)."""
         scn = self.scenario
-        return initial_conditions(scn, scn.montecarlo.optimise_starts, scn.seeds.optimise_seed)
+        n = scn.montecarlo.optimise_starts if self.n_optimise is None else self.n_optimise
+        return initial_conditions(scn, n, scn.seeds.optimise_seed)
 
 
 @dataclass(frozen=True, eq=False)

@@ -154,6 +154,7 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
             max_exhaustive: int = MAX_EXHAUSTIVE, tables: str = "projected",
             table_objective: TableObjective | None = None, table_seed: int = 0,
             restarts: int | None = None, exact_limit: int | None = None,
+            n_optimise: int | None = None,
             memory_bits: str | int | Sequence[int] | None = None) -> ExploreResult:
     """Score every design of ``scn``'s space into ``out/designs.sqlite`` and rank its front.
 
@@ -178,7 +179,8 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     :data:`~cyberfree.synthesis.optimise.EXACT_LIMIT`, else a local search seeded by
     ``table_seed`` and the design's id, ``restarts`` random restarts); it is then scored
     on the evaluation starts as a projected one is (docs/explore.md §10). The store's
-    identity records the table mode, the restarts, the limit and the optimisation starts.
+    identity records the table mode, the restarts, the limit and the optimisation starts
+    (``n_optimise``, default the scenario's ``[montecarlo] n_optimise``).
 
     ``memory_bits`` (``"0,1,2"``; default 0 alone, today's store): every design exists once
     per bit count; those with b > 0 are Mealy designs whose tables are optimised for
@@ -201,6 +203,9 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     exact_limit = EXACT_LIMIT if exact_limit is None else int(exact_limit)
     if exact_limit < 1:
         raise SensorError(f"--exact-limit must be an integer ≥ 1; got {exact_limit}")
+    n_optimise = scn.montecarlo.optimise_starts if n_optimise is None else int(n_optimise)
+    if n_optimise < 1:
+        raise SensorError(f"--n-optimise must be an integer ≥ 1; got {n_optimise}")
     objs = parse_objectives(objectives)
     planned = space.size
     if search is None:
@@ -231,7 +236,7 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     if optimising:
         table_run |= {**table_objective.identity(), "table_seed": int(table_seed),
                       "table_restarts": restarts, "table_exact_limit": exact_limit,
-                      "n_optimise": scn.montecarlo.optimise_starts,
+                      "n_optimise": n_optimise,
                       "seeds_optimise": scn.seeds.optimise_seed}
     identity |= table_run
     if space.has_memory:  # a memoryless store's identity stays as it was
@@ -282,7 +287,8 @@ def _sweep(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str],
                                                         seed=table_run["seeds_optimise"]),
                          search_seed=table_run["table_seed"],
                          restarts=table_run["table_restarts"],
-                         exact_limit=table_run["table_exact_limit"])
+                         exact_limit=table_run["table_exact_limit"],
+                         n_optimise=table_run["n_optimise"])
     if search is not None:
         return _search(store, scn, space, objs, inputs, out, get_client, hardware=hardware,
                        page=page, progress=progress, t0=t0, algorithm=search, budget=budget,

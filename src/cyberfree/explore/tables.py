@@ -85,7 +85,8 @@ def optimise_design(scn: Scenario, sensors: str | Sequence[str],
                     exact: bool | None = None, reference: Policy | None = None,
                     out: str | Path | None = None, limit: int = EXACT_LIMIT,
                     restarts: int = RESTARTS, figures: bool = True, bench: bool = True,
-                    memory_bits: int = 0) -> OptimisedDesign | MemoryDesign:
+                    memory_bits: int = 0, n_optimise: int | None = None
+                    ) -> OptimisedDesign | MemoryDesign:
     """The design (``sensors``, ``actuators``; default all of the cell's) with its table
     optimised for ``objective`` (default cost); with ``out`` the files of
     ``design project-sensors`` plus ``tables.json`` and ``tables.png``.
@@ -93,7 +94,9 @@ def optimise_design(scn: Scenario, sensors: str | Sequence[str],
     ``exact``: None picks exact enumeration up to ``limit`` tables, else the seeded local
     search; True insists on enumeration (refused beyond ``limit``, before any work).
     ``memory_bits`` b > 0 optimises a Mealy table with 2^b memory states instead
-    (:func:`optimise_memory_design`); 0 is the memoryless design.
+    (:func:`optimise_memory_design`); 0 is the memoryless design. ``n_optimise``: how many
+    optimisation starts (default the scenario's ``[montecarlo] n_optimise``; the scenario,
+    and so the design file's fingerprint, stays as given).
     """
     from ..stages.sensors import project_design, write_design
 
@@ -102,9 +105,11 @@ def optimise_design(scn: Scenario, sensors: str | Sequence[str],
         return optimise_memory_design(scn, sensors, actuators, memory_bits=bits,
                                       objective=objective, seed=seed, exact=exact,
                                       reference=reference, out=out, limit=limit,
-                                      restarts=restarts, figures=figures, bench=bench)
+                                      restarts=restarts, figures=figures, bench=bench,
+                                      n_optimise=n_optimise)
     objective = TableObjective() if objective is None else objective
-    setup = _Setup.of(scn, sensors, actuators, reference, exact, limit)
+    setup = _Setup.of(scn, sensors, actuators, reference, exact, limit,
+                      n_optimise=n_optimise)
     comps, space, modes, codes = setup.comps, setup.space, setup.modes, setup.codes
     choices, n_tables, ref, inputs = setup.choices, setup.n_tables, setup.ref, setup.inputs
     opt_starts = inputs.optimise_starts
@@ -182,8 +187,11 @@ class _Setup:
 
     @staticmethod
     def of(scn: Scenario, sensors, actuators, reference: Policy | None, exact: bool | None,
-           limit: int, memory_bits: int = 0) -> _Setup:
-        """Validated first: ``exact`` beyond ``limit`` is refused before any work."""
+           limit: int, memory_bits: int = 0, n_optimise: int | None = None) -> _Setup:
+        """Validated first: ``exact`` beyond ``limit`` and fewer than one optimisation start
+        are refused before any work."""
+        if n_optimise is not None and (isinstance(n_optimise, bool) or int(n_optimise) < 1):
+            raise OptimiseError(f"--n-optimise must be an integer ≥ 1; got {n_optimise!r}")
         from ..stages.sensors import default_reference
 
         comps = tuple(parse_sensors(sensors if isinstance(sensors, str) else list(sensors),
@@ -199,7 +207,8 @@ class _Setup:
                                 f"optimiser's limit of {limit:,}; leave --exact out to search")
         ref = default_reference(scn) if reference is None else reference
         inputs = SweepInputs(scn, space, ref, ideal_reference(scn, "mpc"),
-                             scn.montecarlo.n_eval, scn.seeds.eval)
+                             scn.montecarlo.n_eval, scn.seeds.eval,
+                             n_optimise=None if n_optimise is None else int(n_optimise))
         return _Setup(comps, space, modes, codes, ref, inputs)
 
     def scorers(self, memory_bits: int = 0):
@@ -293,7 +302,8 @@ def optimise_memory_design(scn: Scenario, sensors: str | Sequence[str],
                            seed: int = 0, exact: bool | None = None,
                            reference: Policy | None = None, out: str | Path | None = None,
                            limit: int = EXACT_LIMIT, restarts: int = RESTARTS,
-                           figures: bool = True, bench: bool = True) -> MemoryDesign:
+                           figures: bool = True, bench: bool = True,
+                           n_optimise: int | None = None) -> MemoryDesign:
     """The design with a ``memory_bits``-bit Mealy table optimised for ``objective``
     (docs/method.md §17.1): the memoryless optimum (what ``memory_bits=0`` finds, from the
     projected table) lifted so memory stays 0 is the search's start, seeded random tables
@@ -307,7 +317,7 @@ def optimise_memory_design(scn: Scenario, sensors: str | Sequence[str],
     if bits == 0:
         raise OptimiseError("--memory-bits 0 is the memoryless design: use optimise_design")
     objective = TableObjective() if objective is None else objective
-    setup = _Setup.of(scn, sensors, actuators, reference, exact, limit, bits)
+    setup = _Setup.of(scn, sensors, actuators, reference, exact, limit, bits, n_optimise)
     comps, codes, inputs = setup.comps, setup.codes, setup.inputs
     on_opt0, on_eval0 = setup.scorers()
     on_opt, on_eval = setup.scorers(bits)

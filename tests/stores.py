@@ -14,11 +14,17 @@ from pathlib import Path
 CLI = str(Path(sys.executable).parent / "cyberfree")
 
 
+def _as_at_a_terminal() -> None:
+    """SIGINT at its default in the child, as a command started at a terminal has it: a
+    suite run from a background job inherits it ignored, and Ctrl-C would reach nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_cli(args: list, env: dict | None = None) -> subprocess.Popen:
     """``cyberfree ARGS`` in its own process group (text stdout and stderr piped)."""
     return subprocess.Popen([CLI, *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env=env)
+                            env=env, preexec_fn=_as_at_a_terminal)
 
 
 def stored_sets(store: Path) -> int:

@@ -76,3 +76,4 @@ def test_batched_kl_is_the_one_histogram_kl_row_by_row():
     assert list(batch) == [kl_divergence(p, row, 1e-6) for row in q]
     with pytest.raises(ValueError, match="differ in shape"):
         kl_divergences(p, q[:, :6])
+    assert kl_divergences(p, q[:0]).shape == (0,)

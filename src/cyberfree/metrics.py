@@ -169,7 +169,8 @@ def kl_divergences(p_counts: np.ndarray, q_rows: np.ndarray, alpha: float = 1e-6
     """:func:`kl_divergence` of ``p_counts`` against each row of ``q_rows`` (T, …) at once,
     each value the same float as the one-histogram call (the same sums, row by row)."""
     p = np.asarray(p_counts, dtype=float).ravel() + alpha
-    q = np.asarray(q_rows, dtype=float).reshape(len(q_rows), -1) + alpha
+    q = np.asarray(q_rows, dtype=float)
+    q = q.reshape(len(q), int(np.prod(q.shape[1:]))) + alpha
     if q.shape[1:] != p.shape:
         raise ValueError(f"histograms differ in shape: {p.shape} vs {q.shape[1:]}")
     p /= p.sum()

@@ -166,7 +166,8 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
     else:
         tables = [{int(c): int(m) for c, m in zip(codes, vec, strict=True)} for vec in vectors]
     s = _table_scores(inputs, sensors, codes, vectors, starts, memory_bits, full=True)
-    return [ScoredTable(table=table, entropy_nats=s["entropy"][t], kl_nats=float(s["kl"][t]),
+    return [ScoredTable(table=table, entropy_nats=float(s["entropy"][t]),
+                        kl_nats=float(s["kl"][t]),
                         mean_cost=float(s["cost"][t]), mean_cost_se=float(s["cost_se"][t]),
                         mean_final_distance=float(s["final_distance"][t]))
             for t, table in enumerate(tables)]

@@ -31,7 +31,7 @@ from cyberfree.explore import explore
 from cyberfree.explore.store import LOCK_FILE, Store, StoreError
 from cyberfree.stages.sensors import default_reference
 
-SMALL = {"montecarlo": {"n_eval": 100, "n_projection": 20}}
+SMALL = {"montecarlo": {"n_eval": 400, "n_projection": 20}}  # tasks long enough to act on
 SENSORS, ACTUATORS = "1/2,1/3,1/4,1/5,2/3", "1,4"  # 31 sensor sets = 4 tasks, x 3 = 93 designs
 DESIGNS = 93
 BUDGET, SEED = 45, 3  # a search of 15 of the 31 sets

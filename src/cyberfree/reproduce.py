@@ -138,7 +138,7 @@ class _Progress:
         self.steps: dict[str, int] = {}
 
     def start(self, name: str, label: str) -> None:
-        self._finish()
+        self.close()
         self.k += 1
         self.stage, self.label = name, label
         self.steps[label] = 0
@@ -154,45 +154,42 @@ class _Progress:
             want = self.expected.get(self.label)
             self.bar(self.label, n, None if want is None else max(want, n))
 
-    def _finish(self) -> None:
+    def close(self) -> None:
         """The running stage's bar at its end: done, whatever was expected."""
         if self.bar and self.label:
             self.bar(self.label, self.steps[self.label], self.steps[self.label])
-
-    def close(self) -> None:
-        self._finish()
 
 
 def _steps_key(scn: Scenario, quick: bool) -> str:
     return f"{scn.fingerprint}:{'quick' if quick else 'full'}"
 
 
-def _expected_steps(scn: Scenario, quick: bool) -> dict[str, int]:
-    """The steps per stage of the last complete reproduction of ``scn`` here, if any."""
+def _known_steps() -> dict:
+    """Every scenario's steps per stage the cache keeps (empty if none or unreadable)."""
     import json
 
     from .cache import cache_dir
 
     try:
-        return dict(json.loads((cache_dir() / STEPS_FILE).read_text())[_steps_key(scn, quick)])
-    except (OSError, ValueError, KeyError, TypeError):
+        known = json.loads((cache_dir() / STEPS_FILE).read_text())
+    except (OSError, ValueError):
         return {}
+    return known if isinstance(known, dict) else {}
+
+
+def _expected_steps(scn: Scenario, quick: bool) -> dict[str, int]:
+    """The steps per stage of the last complete reproduction of ``scn`` here, if any."""
+    steps = _known_steps().get(_steps_key(scn, quick))
+    return dict(steps) if isinstance(steps, dict) else {}
 
 
 def _save_steps(scn: Scenario, quick: bool, steps: dict[str, int]) -> None:
-    import json
-
     from .cache import cache_dir
 
-    path = cache_dir() / STEPS_FILE
-    try:
-        known = json.loads(path.read_text())
-    except (OSError, ValueError):
-        known = {}
-    known = known if isinstance(known, dict) else {}
+    known = _known_steps()
     known[_steps_key(scn, quick)] = steps
     try:
-        write_json(path, known)
+        write_json(cache_dir() / STEPS_FILE, known)
     except OSError:  # a read-only cache costs the next run its ETA, nothing else
         pass
 

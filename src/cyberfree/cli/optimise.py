@@ -42,13 +42,8 @@ exact_limit_option = click.option(
 
 
 def search_options(restarts: int | None, n_optimise: int | None) -> dict:
-    """The table search's options given (keyword arguments of ``optimise_design`` and
-    ``explore``); one line, exit 2, on a negative restart count or fewer than one
-    optimisation start."""
-    if restarts is not None and restarts < 0:
-        raise InputError(f"--restarts must be an integer ≥ 0; got {restarts}")
-    if n_optimise is not None and n_optimise < 1:
-        raise InputError(f"--n-optimise must be an integer ≥ 1; got {n_optimise}")
+    """The table search's options given on the command line, as keyword arguments of
+    ``optimise_design`` and ``explore`` (which validate them)."""
     return {k: v for k, v in (("restarts", restarts), ("n_optimise", n_optimise))
             if v is not None}
 

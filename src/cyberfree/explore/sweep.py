@@ -198,8 +198,10 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     if table_objective is None:
         table_objective = TableObjective()
     restarts = RESTARTS if restarts is None else int(restarts)
-    if restarts < 0 or table_seed < 0:
-        raise SensorError("restarts and the table seed must be ≥ 0")
+    if restarts < 0:
+        raise SensorError(f"--restarts must be an integer ≥ 0; got {restarts}")
+    if table_seed < 0:
+        raise SensorError(f"the table seed must be ≥ 0; got {table_seed}")
     exact_limit = EXACT_LIMIT if exact_limit is None else int(exact_limit)
     if exact_limit < 1:
         raise SensorError(f"--exact-limit must be an integer ≥ 1; got {exact_limit}")

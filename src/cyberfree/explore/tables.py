@@ -109,7 +109,7 @@ def optimise_design(scn: Scenario, sensors: str | Sequence[str],
                                       n_optimise=n_optimise)
     objective = TableObjective() if objective is None else objective
     setup = _Setup.of(scn, sensors, actuators, reference, exact, limit,
-                      n_optimise=n_optimise)
+                      n_optimise=n_optimise, restarts=restarts)
     comps, space, modes, codes = setup.comps, setup.space, setup.modes, setup.codes
     choices, n_tables, ref, inputs = setup.choices, setup.n_tables, setup.ref, setup.inputs
     opt_starts = inputs.optimise_starts
@@ -187,11 +187,14 @@ class _Setup:
 
     @staticmethod
     def of(scn: Scenario, sensors, actuators, reference: Policy | None, exact: bool | None,
-           limit: int, memory_bits: int = 0, n_optimise: int | None = None) -> _Setup:
-        """Validated first: ``exact`` beyond ``limit`` and fewer than one optimisation start
-        are refused before any work."""
+           limit: int, memory_bits: int = 0, n_optimise: int | None = None,
+           restarts: int = RESTARTS) -> _Setup:
+        """Validated first: ``exact`` beyond ``limit``, fewer than one optimisation start and
+        a negative restart count are refused before any work."""
         if n_optimise is not None and (isinstance(n_optimise, bool) or int(n_optimise) < 1):
             raise OptimiseError(f"--n-optimise must be an integer ≥ 1; got {n_optimise!r}")
+        if int(restarts) < 0:
+            raise OptimiseError(f"--restarts must be an integer ≥ 0; got {restarts}")
         from ..stages.sensors import default_reference
 
         comps = tuple(parse_sensors(sensors if isinstance(sensors, str) else list(sensors),
@@ -317,7 +320,8 @@ def optimise_memory_design(scn: Scenario, sensors: str | Sequence[str],
     if bits == 0:
         raise OptimiseError("--memory-bits 0 is the memoryless design: use optimise_design")
     objective = TableObjective() if objective is None else objective
-    setup = _Setup.of(scn, sensors, actuators, reference, exact, limit, bits, n_optimise)
+    setup = _Setup.of(scn, sensors, actuators, reference, exact, limit, bits, n_optimise,
+                      restarts)
     comps, codes, inputs = setup.comps, setup.codes, setup.inputs
     on_opt0, on_eval0 = setup.scorers()
     on_opt, on_eval = setup.scorers(bits)

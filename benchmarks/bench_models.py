@@ -1,13 +1,13 @@
-"""Cell models side by side (docs/models.md §2): the paper's cell through its hand-tuned
-kernels and through the kernels the generator writes for it, and the Janus swimmer.
+"""Cell models side by side (docs/models.md §2): the paper's cell, the Janus swimmer and the
+crawling example cell of docs/models.md §5, all through the kernels the generator writes.
 
-The workload is `cyberfree bench`'s raster one: uniform starts, the scenario's 250 steps,
+The workload is `cyberfree bench`'s raster one: uniform starts, the scenario's steps,
 episode cost, under the 80 x 120 benchmark raster (its modes taken mod the cell's mode
 count), in a quiet world and in a noisy one (the paper's cell with diffusion D = 0.01; the
 Janus swimmer with its own translational and rotational diffusion). The calls alternate,
 so a machine shared with other work slows them alike; each figure is the best of
-``--repeats`` calls, in trajectory-steps per second. The hand-tuned and the generated
-kernels give the same numbers (tests/test_models.py); this checks it once more.
+``--repeats`` calls, in trajectory-steps per second, and its ratio to the paper cell's
+quiet figure of the same run.
 
     python benchmarks/bench_models.py [--n 200000] [--repeats 5] [--json]
 """
@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+import tempfile
 import time
-from contextlib import contextmanager
-from unittest import mock
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -29,61 +30,42 @@ from cyberfree.noise import with_noise
 from cyberfree.scenario import load_scenario, paper_scenario
 from cyberfree.simulate import initial_conditions
 
-
-class _NotTheHandTunedCell:
-    """Stands in for PointCell in simulate's dispatch."""
-
-
-@contextmanager
-def through_template():
-    """The paper's cell takes the path of any other model: its generated kernels."""
-    with mock.patch.object(simulate, "PointCell", _NotTheHandTunedCell):
-        yield
+CRAWLER = Path(__file__).resolve().parents[1] / "examples" / "my_cell"
 
 
 def workloads(n: int) -> dict[str, tuple]:
-    """name -> (scenario, plan, starts, via the template)."""
+    """name -> (scenario, plan, starts)."""
+    sys.path.insert(0, str(CRAWLER))  # the example package, not installed: my_cell:Crawler
     paper = paper_scenario()
     janus = load_scenario("janus")
-    noisy = with_noise(paper, diffusion=BENCH_DIFFUSION)
-    out = {}
-    for label, scn in (("paper", paper), (f"paper D={BENCH_DIFFUSION:g}", noisy)):
-        plan = benchmark_policy(scn).plan(scn)
-        starts = initial_conditions(scn, n, 0)
-        out[f"{label}, hand-tuned"] = (scn, plan, starts, False)
-        out[f"{label}, generated"] = (scn, plan, starts, True)
-    for label, scn in (("janus quiet", with_noise(janus, diffusion=0.0, rotation=0.0)),
-                       ("janus, its noise", janus)):
-        out[label] = (scn, benchmark_policy(scn).plan(scn), initial_conditions(scn, n, 0),
-                      False)
-    return out
-
-
-def _call(scn, plan, starts, template):
-    if template:
-        with through_template():
-            return simulate.rollout(scn, plan, starts)
-    return simulate.rollout(scn, plan, starts)
+    text = (CRAWLER / "crawler.toml").read_text(encoding="utf-8")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "crawler.toml"
+        path.write_text(text.replace('kind = "crawler"', 'kind = "my_cell:Crawler"'))
+        crawler = load_scenario(path)
+    worlds = {"paper": paper, f"paper D={BENCH_DIFFUSION:g}":
+              with_noise(paper, diffusion=BENCH_DIFFUSION),
+              "janus quiet": with_noise(janus, diffusion=0.0, rotation=0.0),
+              "janus, its noise": janus,
+              "crawler quiet": with_noise(crawler, diffusion=0.0)}
+    return {name: (scn, benchmark_policy(scn).plan(scn), initial_conditions(scn, n, 0))
+            for name, scn in worlds.items()}
 
 
 def run(n: int, repeats: int) -> dict:
     loads = workloads(n)
-    results = {}
-    for name, (scn, plan, starts, template) in loads.items():  # warm-up: compile or load
-        results[name] = _call(scn, plan, starts[:64], template)
+    for scn, plan, starts in loads.values():  # warm-up: compile or load
+        simulate.rollout(scn, plan, starts[:64])
     best = dict.fromkeys(loads, np.inf)
     for _ in range(repeats):
-        for name, (scn, plan, starts, template) in loads.items():
+        for name, (scn, plan, starts) in loads.items():
             t0 = time.perf_counter()
-            results[name] = _call(scn, plan, starts, template)
+            simulate.rollout(scn, plan, starts)
             best[name] = min(best[name], time.perf_counter() - t0)
-    for label in ("paper", f"paper D={BENCH_DIFFUSION:g}"):
-        a, b = results[f"{label}, hand-tuned"], results[f"{label}, generated"]
-        if not (np.array_equal(a.cost, b.cost) and np.array_equal(a.final, b.final)):
-            raise SystemExit(f"{label}: the generated kernels' numbers differ")
-    steps = {name: load[0].steps for name, load in loads.items()}
+    rates = {name: n * loads[name][0].steps / best[name] for name in loads}
     return {"threads": numba.get_num_threads(), "trajectories": n, "repeats": repeats,
-            "steps_per_s": {name: n * steps[name] / best[name] for name in loads}}
+            "steps_per_s": rates,
+            "of_paper": {name: rate / rates["paper"] for name, rate in rates.items()}}
 
 
 def main() -> None:
@@ -96,14 +78,11 @@ def main() -> None:
     if args.json:
         print(json.dumps(res, indent=2))
         return
-    rates = res["steps_per_s"]
-    print(f"{res['trajectories']} trajectories x 250 steps, {res['threads']} threads, "
+    print(f"{res['trajectories']} trajectories, {res['threads']} threads, "
           f"best of {res['repeats']}")
-    for name, rate in rates.items():
-        print(f"  {name:<26} {rate / 1e6:8.1f} M trajectory-steps/s")
-    for label in ("paper", f"paper D={BENCH_DIFFUSION:g}"):
-        ratio = rates[f"{label}, generated"] / rates[f"{label}, hand-tuned"]
-        print(f"  {label}: generated / hand-tuned = {ratio:.2f}")
+    for name, rate in res["steps_per_s"].items():
+        print(f"  {name:<20} {rate / 1e6:8.1f} M trajectory-steps/s  "
+              f"({res['of_paper'][name]:.2f} of the paper cell's)")
 
 
 if __name__ == "__main__":

@@ -101,6 +101,19 @@ def _case_goal_override(scn):
                              penalty=100.0, inside=(sens, codes, targets)))
 
 
+def _case_goal_locations(scn):
+    """Sensing first's inner loop: goal mode, each trajectory driven to its own source
+    location while in its region, with rows that share their noise two by two."""
+    n = 150
+    sens = parse_sensors("low", scn)
+    starts = _starts(scn, n)
+    codes = cf.sensors.region_codes(starts[:, :2], scn, sens)
+    places = np.random.default_rng(8).uniform(0.5, 3.5, (n, 2))
+    return _res(rollout_with(scn, benchmark_policy(scn), starts, steps=300, goal_delta=0.1,
+                             penalty=100.0, inside=(sens, codes, places),
+                             noise_index=np.arange(n) // 2))
+
+
 def _case_goal_region(scn):
     return _res(rollout_with(scn, _region(scn), _starts(scn), steps=300, goal_delta=0.1))
 
@@ -172,6 +185,7 @@ CASES = {
     "raster_record": _case_raster_record,
     "hold": _case_hold,
     "goal_override": _case_goal_override,
+    "goal_locations": _case_goal_locations,
     "goal_region": _case_goal_region,
     "mpc": _case_mpc,
     "mpc_mig": _case_mpc_mig,
@@ -211,6 +225,10 @@ PINS = {
     ('goal_override', 'diffusion'): '90432e62a8d1e8e0',
     ('goal_override', 'receptor'): 'c0ef64a5e6fd79ef',
     ('goal_override', 'broken'): '3fa7e4b668561911',
+    ('goal_locations', 'quiet'): '1a8a771bf53d2fe8',
+    ('goal_locations', 'diffusion'): '54876b947007887d',
+    ('goal_locations', 'receptor'): '045c2343c5086a4d',
+    ('goal_locations', 'broken'): '0528ab6395a8794e',
     ('goal_region', 'quiet'): 'b2c9e8b748f4263a',
     ('goal_region', 'diffusion'): '856aefcb1853b5b6',
     ('goal_region', 'receptor'): '4ddd5aadef54e9eb',

@@ -1,6 +1,6 @@
-"""The cell-model protocol (docs/models.md §1-§2): the kernels generated for the point cell give
-the hand-tuned kernels' numbers bit for bit; how a scenario names a model; its errors; the
-cache of generated kernels."""
+"""The cell-model protocol (docs/models.md §1-§2): the point cell's two insertion gradients
+agree; how a scenario names a model; its errors; the cache of generated kernels (the point
+cell's numbers themselves are pinned in tests/test_kernel_pins.py)."""
 
 import json
 import os
@@ -13,140 +13,31 @@ import numpy as np
 import pytest
 
 import cyberfree as cf
-import cyberfree.simulate as simulate
 from cyberfree import models
-from cyberfree.bench import benchmark_policy, benchmark_region_policy
+from cyberfree.bench import benchmark_policy
 from cyberfree.models.generate import kernels_for
-from cyberfree.noise import with_noise
-from cyberfree.policies import FixedMode, mode_actuators
-from cyberfree.simulate import kernel_args, model_noise
-from cyberfree.synthesis.projection import stratified_starts
+from cyberfree.policies import FixedMode
 
 PAPER_FINGERPRINT = "8133802142b63531"  # as tests/test_scenario_base.py pins it
-FIELDS = ("cost", "final", "steps_taken", "histogram", "states", "actuators")
 
 
-class _NotTheHandTunedCell:
-    """Stands in for PointCell in simulate's dispatch: the point cell then takes the path
-    of any other model, through its generated kernels."""
-
-
-@pytest.fixture
-def via_template(monkeypatch):
-    """``run(scn, policy, starts, **kw)`` -> (hand-tuned result, generated-kernel result)."""
-    calls = []
-
-    def counted(*args, **kw):
-        calls.append(1)
-        return generated_rollout(*args, **kw)
-
-    generated_rollout = simulate._model_rollout
-    monkeypatch.setattr(simulate, "_model_rollout", counted)
-
-    def run(scn, policy, starts, **kw):
-        hand = simulate.rollout_with(scn, policy, starts, **kw)
-        assert not calls
-        with monkeypatch.context() as m:
-            m.setattr(simulate, "PointCell", _NotTheHandTunedCell)
-            gen = simulate.rollout_with(scn, policy, starts, **kw)
-        assert calls, "the generated kernels were not called"
-        calls.clear()
-        return hand, gen
-
-    return run
-
-
-def _same(hand, gen):
-    for name in FIELDS:
-        a, b = getattr(hand, name), getattr(gen, name)
-        assert (a is None) == (b is None), name
-        if a is not None:
-            np.testing.assert_array_equal(a, b, err_msg=name)
-
-
-@pytest.fixture(scope="module")
-def starts(scn):
-    return cf.initial_conditions(scn, 700, 3)  # 11 blocks, the last one partial
-
-
-@pytest.mark.parametrize("case", ["raster", "raster_plain", "region", "fixed", "mpc", "hold"])
-def test_generated_kernels_give_the_hand_tuned_numbers(scn, starts, via_template, case):
-    kw = {}
-    if case == "raster":
-        policy, kw = benchmark_policy(scn), {"record": True, "histogram": (40, 60)}
-    elif case == "raster_plain":  # nothing but the mode changes a lane: rows by raster cell
-        policy = benchmark_policy(scn)
-    elif case == "region":
-        policy, kw = benchmark_region_policy(scn), {"histogram": (40, 60)}
-    elif case == "fixed":
-        policy, kw = FixedMode(3), {"record": True, "steps": 40}
-    elif case == "mpc":
-        policy, starts, kw = cf.MPC(), starts[:90], {"record": True}
-    else:
-        hold = np.arange(len(starts)) % (scn.n_modes + 1) - 1  # -1: no hold
-        policy, kw = benchmark_region_policy(scn), {"hold": hold, "n_hold": 30}
-    hand, gen = via_template(scn, policy, starts, **kw)
-    _same(hand, gen)
-    assert np.ptp(hand.cost) > 0  # the trajectories differ: a real comparison
-
-
-def test_goal_mode_with_inside_overrides_gives_the_hand_tuned_numbers(scn, via_template):
-    """Alg. 2's batched inner loop (goal mode, a mode held inside the start's region) and
-    sensing first's source-location targets."""
-    sensors = cf.parse_sensors("medium", scn)
-    starts = stratified_starts(scn, sensors, 12, 2)
-    codes = cf.region_codes(starts[:, :2], scn, sensors)
-    modes = np.arange(scn.n_modes)
-    outside = benchmark_policy(scn)
-    batch = np.tile(starts, (len(modes), 1))
-    inside = (sensors, np.tile(codes, len(modes)), np.repeat(modes, len(starts)))
-    kw = {"steps": 400, "goal_delta": 0.1, "penalty": 100.0, "inside": inside}
-    hand, gen = via_template(scn, outside, batch, **kw)
-    _same(hand, gen)
-    assert 0 < np.count_nonzero(hand.steps_taken < 400) < len(batch)
-    rng = np.random.default_rng(5)
-    places = rng.uniform(0.5, 3.5, (len(starts), 2))
-    kw["inside"] = (sensors, codes, places)
-    _same(*via_template(scn, outside, starts, **kw))
-
-
-@pytest.mark.parametrize("noise", [{"diffusion": 0.01}, {"diffusion": 0.01, "sensor": 0.2},
-                                   {"sensor": 0.3, "fail": [2, 5]}])
-def test_generated_kernels_give_the_noisy_kernels_numbers(scn, starts, via_template, noise):
-    world = with_noise(scn, seed=9, **noise)
-    hand, gen = via_template(world, benchmark_region_policy(scn), starts, record=True)
-    _same(hand, gen)
-    sensors = cf.parse_sensors("low", scn)
-    batch = starts[:100]
-    inside = (sensors, cf.region_codes(batch[:, :2], scn, sensors), np.full(100, 3))
-    _same(*via_template(world, benchmark_policy(scn), batch, steps=300, goal_delta=0.1,
-                        inside=inside, noise_index=np.arange(100) // 2))
-
-
-def test_jacobian_gradient_is_the_hand_tuned_one_where_no_speed_clips(scn):
-    """The template's mode insertion gradient (the adjoint through the point cell's
-    Jacobian, one inserted step) equals the hand-tuned one (the derivative in the inserted
-    duration) wherever no inserted step reaches the speed limit."""
+def test_jacobian_gradient_is_the_exact_one_where_no_speed_clips(scn):
+    """The insertion gradient through the point cell's Jacobian (the adjoint of one inserted
+    step) equals its exact adjoint (the derivative in the inserted duration) wherever no
+    inserted step reaches the speed limit."""
     rng = np.random.default_rng(4)
     states = cf.initial_conditions(scn, 400, 1)
     states[:, 2:] = rng.uniform(-0.1, 0.1, (400, 2))
     far = np.hypot(*(states[:, None, :2] - scn.source_xy[None]).transpose(2, 0, 1)).min(1)
     states = states[far > 0.35]  # dt / r² < 0.17: |v + dt·a| stays below vmax = 0.4
     assert len(states) > 200
-    par, _, _ = model_noise(scn)
     for nominal in (FixedMode(0), benchmark_policy(scn)):
         for terminal in (False, True):
-            hand = cf.mode_insertion_gradient(scn, states, nominal, terminal=terminal)
-            plan = nominal.plan(scn)
-            args = kernel_args(scn, plan, terminal_adjoint=terminal)
-            modes = (np.arange(scn.n_modes) + len(plan.acts)).astype(np.int32)
-            acts = np.concatenate([plan.acts, mode_actuators(scn)])
-            gen = kernels_for(models.PointCell, 4, 3, 6, 4).mig_batch(
-                states, scn.horizon_steps, scn.dt, scn.dynamics.eps ** 2, terminal, False, par,
-                plan.raster, plan.rbox, plan.sens, plan.table, args["src"], acts, modes,
-                args["goal"], args["Q"], args["P1"], -1)
-            np.testing.assert_allclose(gen, hand, rtol=1e-9, atol=1e-12)
-            assert np.abs(hand).max() > 0.01
+            exact = cf.mode_insertion_gradient(scn, states, nominal, terminal=terminal)
+            jac = cf.mode_insertion_gradient(scn, states, nominal, terminal=terminal,
+                                             method="jacobian")
+            np.testing.assert_allclose(jac, exact, rtol=1e-9, atol=1e-12)
+            assert np.abs(exact).max() > 0.01
 
 
 # --- how a scenario names its model ----------------------------------------------------------

@@ -201,7 +201,7 @@ def test_method_resolution(scn, janus):
     assert _mig_method(scn.cell_model, "auto") == "adjoint"
     assert _mig_method(janus.cell_model, "auto") == "jacobian"
     assert _mig_method(_NoJacobian(), "auto") == "cost"
-    with pytest.raises(ValueError, match="'adjoint' is the point cell's"):
+    with pytest.raises(ValueError, match="'adjoint' needs the cell's exact adjoint"):
         mode_insertion_gradient(janus, janus_states(2, 0), method="adjoint")
     with pytest.raises(ValueError, match="needs a model jacobian"):
         _mig_method(_NoJacobian(), "jacobian")

@@ -7,7 +7,7 @@ from scipy import stats
 
 import cyberfree as cf
 from cyberfree.noise import noise_of, with_noise
-from cyberfree.noise_kernels import normals
+from cyberfree.lanes import normals
 from cyberfree.scenario import ScenarioError
 from cyberfree.simulate import rollout_with
 
@@ -41,9 +41,9 @@ def test_generator_is_a_pure_function_of_its_counter():
 def test_log_polynomial_is_accurate():
     from numba import njit
 
-    from cyberfree.noise_kernels import _log
+    from cyberfree.lanes import fast_log
 
-    f = njit(lambda v: _log(v))
+    f = njit(lambda v: fast_log(v))
     for v in (1e-300, 1e-12, 0.3, 0.999999, 1.0, 1.5, 2.0, 7.3, 1e12, 1e300):
         assert f(v) == pytest.approx(np.log(v), rel=1e-7, abs=3e-8)
 

@@ -8,7 +8,6 @@ from typing import Literal
 
 import numpy as np
 
-from . import kernels as K
 from .models.base import ModelError
 from .policies import FixedMode, Plan, Policy, mode_actuators
 from .scenario import Scenario
@@ -29,12 +28,13 @@ class MPC(Policy):
     rule: Literal["exhaustive", "mig"] = "exhaustive"
 
     def plan(self, scn: Scenario) -> Plan:
-        if self.rule == "mig" and not scn.cell_model.exact_insertion_gradient:
-            raise ModelError(f"MPC rule 'mig' (SAC-style) is the point cell's; use the "
+        if self.rule == "mig" and scn.cell_model.adjoint is None:
+            raise ModelError(f"MPC rule 'mig' (SAC-style) needs the exact insertion gradient "
+                             f"of a cell with an adjoint (the point cell's); use the "
                              f"exhaustive MPC() with the {scn.cell_model.kind} cell")
         acts = mode_actuators(scn)
-        base = K.BASE_MPC if self.rule == "exhaustive" else K.BASE_MPC_MIG
-        return Plan(base=base, acts=acts, cands=np.arange(len(acts), dtype=np.int32), nominal=0)
+        kind = "mpc" if self.rule == "exhaustive" else "mig"
+        return Plan(kind=kind, acts=acts, cands=np.arange(len(acts), dtype=np.int32), nominal=0)
 
 
 def lattice_actuators(scn: Scenario, spacing: float | None = None) -> np.ndarray:
@@ -64,7 +64,7 @@ class ContinuousMPC(Policy):
                              f"point cell's; the {scn.cell_model.kind} cell acts through its "
                              "modes (use MPC())")
         acts = lattice_actuators(scn, self.spacing)
-        return Plan(base=K.BASE_MPC, acts=acts, cands=np.arange(len(acts), dtype=np.int32))
+        return Plan(kind="mpc", acts=acts, cands=np.arange(len(acts), dtype=np.int32))
 
 
 MigMethod = Literal["auto", "adjoint", "jacobian", "cost"]
@@ -86,24 +86,24 @@ def mode_insertion_gradient(
     i lowers the cost. ``terminal=True`` uses ``ρ(T) = ∂m/∂x`` instead of the paper's
     ``ρ(T) = 0``. ``method``:
 
-    - ``"adjoint"``: the exact discrete adjoint of the point cell's integrator,
-      ``d_i = ρ(0)ᵀ(f_i − f_σ)`` (the paper's cell only);
+    - ``"adjoint"``: the exact discrete adjoint of the model's step (its ``adjoint`` and
+      ``insertion``; the point cell's: ``d_i = ρ(0)ᵀ(f_i − f_σ)``);
     - ``"jacobian"``: the adjoint through the model's ``jacobian``,
       ``d_i = λᵀ(f(s, i) − f(s, σ))/dt`` with ``λ = ∂J/∂s₁``;
     - ``"cost"``: finite differences of the simulated cost,
       ``d_i = (J(i for the first step, then σ) − J(σ))/dt`` (any model; O(dt) from the
       derivative);
-    - ``"auto"``: ``"adjoint"`` for the point cell, else ``"jacobian"`` when the model has
-      one, else ``"cost"``.
+    - ``"auto"``: ``"adjoint"`` where the model has one (the point cell), else
+      ``"jacobian"`` where it has a Jacobian, else ``"cost"``.
 
     Returns shape (n, len(modes)).
     """
-    from .simulate import kernel_args
+    from .simulate import model_kernels, model_noise
 
     cell = scn.cell_model
     states = np.ascontiguousarray(np.asarray(states, dtype=np.float64).reshape(-1, cell.dim))
     plan = (nominal if nominal is not None else FixedMode(0)).plan(scn)
-    if plan.base > K.BASE_REGION:
+    if plan.kind not in ("raster", "region"):
         raise ValueError("the nominal of a mode insertion gradient must be a lookup policy")
     mode_ids = np.arange(scn.n_modes) if modes is None else np.asarray(modes)
     if mode_ids.size and (mode_ids.min() < 0 or mode_ids.max() >= scn.n_modes):
@@ -114,19 +114,12 @@ def mode_insertion_gradient(
     inserted = (mode_ids + len(plan.acts)).astype(np.int32)
     if method == "cost":
         return _mig_from_cost(scn, replace(plan, acts=acts), states, inserted, terminal)
-    args = kernel_args(scn, plan, terminal_adjoint=terminal)
-    if method == "adjoint":
-        return K.mig_batch(states, args["ipar"], args["fpar"], plan.raster, plan.rbox,
-                           plan.sens, plan.table, args["src"], plan.osens, acts, inserted,
-                           args["goal"], args["Q"], args["P1"], -1)
-    from .models.generate import kernels_for
-    from .simulate import model_noise
-
     par = model_noise(scn)[0]  # predictions are noiseless: the noise is never added
-    return kernels_for(type(cell), cell.dim, acts.shape[1], scn.n_sources, len(par)).mig_batch(
-        states, scn.horizon_steps, scn.dt, scn.dynamics.eps ** 2, terminal,
-        plan.base == K.BASE_REGION, par, plan.raster, plan.rbox, plan.sens, plan.table,
-        args["src"], acts, inserted, args["goal"], args["Q"], args["P1"], -1)
+    batch = getattr(model_kernels(scn, acts.shape[1]), f"mig_batch_{method}")
+    return batch(states, scn.horizon_steps, scn.dt, scn.dynamics.eps ** 2, terminal,
+                 plan.kind == "region", par, plan.raster, plan.rbox, plan.sens, plan.table,
+                 np.ascontiguousarray(scn.source_xy), acts, inserted, scn.goal_state, scn.Q,
+                 scn.P1, -1)
 
 
 def _mig_method(cell, method: str) -> str:
@@ -134,12 +127,12 @@ def _mig_method(cell, method: str) -> str:
     if method not in ("auto", "adjoint", "jacobian", "cost"):
         raise ValueError(f"method must be 'auto', 'adjoint', 'jacobian' or 'cost'; "
                          f"got {method!r}")
-    point = cell.exact_insertion_gradient
+    exact = cell.adjoint is not None
     if method == "auto":
-        return "adjoint" if point else ("jacobian" if cell.jacobian is not None else "cost")
-    if method == "adjoint" and not point:
-        raise ModelError(f"method 'adjoint' is the point cell's exact adjoint; the "
-                         f"{cell.kind} cell takes 'jacobian' or 'cost'")
+        return "adjoint" if exact else ("jacobian" if cell.jacobian is not None else "cost")
+    if method == "adjoint" and not exact:
+        raise ModelError(f"method 'adjoint' needs the cell's exact adjoint (the point "
+                         f"cell's); the {cell.kind} cell takes 'jacobian' or 'cost'")
     if method == "jacobian" and cell.jacobian is None:
         raise ModelError(f"method 'jacobian' needs a model jacobian; the {cell.kind} cell "
                          "has none (use 'cost')")

@@ -32,7 +32,7 @@ DEFAULT_MAX_MEMORY = 4 * 2**30
 PER_TRAJECTORY = 8 * 4 + 8 * 4 + 8 + 8 + 4
 #: bytes of one recorded state (4 floats) and of one recorded actuator index (int32)
 STATE_BYTES, ACTUATOR_BYTES = 8 * 4, 4
-HISTOGRAM_CHUNKS = 64  # the kernels' fixed work partition (kernels.N_CHUNKS)
+HISTOGRAM_CHUNKS = 64  # the kernels' fixed work partition (lanes.N_CHUNKS)
 
 _UNITS = {"": 1, "b": 1, "k": 10**3, "kb": 10**3, "m": 10**6, "mb": 10**6, "g": 10**9,
           "gb": 10**9, "t": 10**12, "tb": 10**12, "kib": 2**10, "mib": 2**20, "gib": 2**30,

@@ -83,5 +83,5 @@ def with_noise(scn: Scenario, *, diffusion: float | None = None, sensor: float |
 def physical_actuators(scn: Scenario, acts: np.ndarray, fail: Sequence[int]) -> np.ndarray:
     """``acts`` as the world applies them with actuators ``fail`` broken (the cell model's
     rule; for the paper's cell every row attracting to a broken source's position has
-    weight 0). The policy and any MPC prediction keep ``acts``."""
-    return scn.cell_model.broken_rows(scn, acts, fail)
+    weight 0). The policy and any MPC prediction keep ``acts``. Contiguous, for the kernels."""
+    return np.ascontiguousarray(scn.cell_model.broken_rows(scn, acts, fail) if fail else acts)

@@ -1,9 +1,10 @@
 """Policies: what a cell does where (docs/method.md §4), and how they reach the kernels.
 
-Every policy lowers itself to a :class:`Plan`: a handful of plain arrays plus an integer tag
-that the one compiled rollout loop of :mod:`cyberfree.kernels` understands. Actuator
-indices in a plan point into ``acts`` (rows ``(x, y, w)``); for discrete modes the
-actuator index *is* the mode number (0 = σ0, n = attraction to source n).
+Every policy lowers itself to a :class:`Plan`: a handful of plain arrays and the kind of
+rollout that reads them (one compiled loop per kind, generated for the cell model,
+docs/models.md §2). Actuator indices in a plan point into ``acts`` (the mode rows; for the
+paper's cell ``(x, y, w)``); for discrete modes the actuator index *is* the mode number
+(0 = σ0, n = attraction to source n).
 """
 
 from __future__ import annotations
@@ -12,10 +13,10 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
-from . import kernels as K
 from .scenario import Scenario
 from .sensors import Comparator, region_codes, sensed_codes, sensor_pairs
 
@@ -33,6 +34,7 @@ __all__ = [
 ]
 
 _I32 = np.int32
+PlanKind = Literal["raster", "region", "memory", "mpc", "mig"]
 
 
 def mode_actuators(scn: Scenario) -> np.ndarray:
@@ -45,14 +47,15 @@ def mode_actuators(scn: Scenario) -> np.ndarray:
 class Plan:
     """A policy as kernel arrays. Build with :meth:`Policy.plan`; treat as read-only."""
 
-    base: int
+    #: the rollout kind: a raster cell or a region code → mode (``raster``, ``region``), a
+    #: Mealy table (``memory``), exhaustive or SAC-style MPC (``mpc``, ``mig``)
+    kind: PlanKind
     acts: np.ndarray
     raster: np.ndarray = field(default_factory=lambda: np.zeros((1, 1), _I32))
     rbox: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0, 1.0]))
     sens: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     table: np.ndarray = field(default_factory=lambda: np.zeros(1, _I32))
     osens: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
-    override: bool = False  # per-trajectory region targets follow (set by rollout's inside)
     cands: np.ndarray = field(default_factory=lambda: np.zeros(1, _I32))
     nominal: int = 0
     #: a memory plan: ``table`` and ``mnext`` indexed ``code · n_memory + memory state``
@@ -95,7 +98,7 @@ class FixedMode(Policy):
     def plan(self, scn: Scenario) -> Plan:
         if not 0 <= self.mode < scn.n_modes:
             raise ValueError(f"mode must be in 0..{scn.n_modes - 1}; got {self.mode}")
-        return Plan(base=K.BASE_RASTER, acts=mode_actuators(scn),
+        return Plan(kind="raster", acts=mode_actuators(scn),
                     raster=np.full((1, 1), self.mode, _I32))
 
     def actuators(self, scn: Scenario, positions: np.ndarray) -> np.ndarray:
@@ -135,7 +138,7 @@ class RasterPolicy(Policy):
     def plan(self, scn: Scenario) -> Plan:
         if self.modes.min() < 0 or self.modes.max() >= scn.n_modes:
             raise ValueError(f"raster modes must be in 0..{scn.n_modes - 1}")
-        return Plan(base=K.BASE_RASTER, acts=mode_actuators(scn), raster=self.modes,
+        return Plan(kind="raster", acts=mode_actuators(scn), raster=self.modes,
                     rbox=_raster_box(self.bounds, self.shape))
 
     def actuators(self, scn: Scenario, positions: np.ndarray) -> np.ndarray:
@@ -199,7 +202,7 @@ class RegionPolicy(_SensedPolicy):
         object.__setattr__(self, "table", {int(k): int(v) for k, v in dict(self.table).items()})
 
     def plan(self, scn: Scenario) -> Plan:
-        return Plan(base=K.BASE_REGION, acts=mode_actuators(scn), sens=self.pairs,
+        return Plan(kind="region", acts=mode_actuators(scn), sens=self.pairs,
                     table=_code_table(len(self.sensors), self.table, 0))
 
     def actuators(self, scn: Scenario, positions: np.ndarray) -> np.ndarray:
@@ -250,7 +253,7 @@ class MemoryPolicy(_SensedPolicy):
         for (code, mem), (mode, nxt) in self.table.items():
             modes[code * m + mem] = mode
             mnext[code * m + mem] = nxt
-        return Plan(base=K.BASE_MEMORY, acts=mode_actuators(scn), sens=self.pairs,
+        return Plan(kind="memory", acts=mode_actuators(scn), sens=self.pairs,
                     table=modes, mnext=mnext, n_memory=m)
 
 
@@ -280,7 +283,7 @@ class ContinuousRegionPolicy(_SensedPolicy):
         for k, code in enumerate(codes):
             acts[k + 1] = (*self.locations[code], 1.0)
         table = _code_table(len(self.sensors), {c: k + 1 for k, c in enumerate(codes)}, 0)
-        return Plan(base=K.BASE_REGION, acts=acts, sens=self.pairs, table=table)
+        return Plan(kind="region", acts=acts, sens=self.pairs, table=table)
 
 
 def load_policy(path: str | Path) -> RasterPolicy:

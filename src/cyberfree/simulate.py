@@ -10,19 +10,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from types import ModuleType
 
 import numpy as np
 
-from . import kernels as K
+from . import lanes
 from .memory import check_memory, rollout_bytes
 from .models.base import ModelError
-from .models.point import PointCell
 from .noise import noise_of, physical_actuators
 from .policies import Plan, Policy, mode_actuators
 from .scenario import Scenario
 from .sensors import Comparator, sample_states, sensor_pairs
 
-__all__ = ["rollout_with", "RolloutResult", "rollout", "initial_conditions", "kernel_args"]
+__all__ = ["rollout_with", "RolloutResult", "rollout", "initial_conditions", "model_kernels"]
 
 
 def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
@@ -57,29 +57,6 @@ class RolloutResult:
         return np.hypot(*(self.final[:, :2] - scn.goal_state[:2]).T)
 
 
-def kernel_args(scn: Scenario, plan: Plan, *, steps: int | None = None,
-                goal_delta: float | None = None, penalty: float = 100.0, n_hold: int = 0,
-                terminal_adjoint: bool = False) -> dict[str, np.ndarray]:
-    """The scenario-level kernel parameters (``ipar``, ``fpar``, goal, weights, sources)."""
-    ipar = np.zeros(K.N_IPAR, np.int64)
-    ipar[K.I_STEPS] = scn.steps if steps is None else steps
-    ipar[K.I_H] = scn.horizon_steps
-    ipar[K.I_BASE] = plan.base
-    ipar[K.I_OVERRIDE] = int(plan.override)
-    ipar[K.I_NHOLD] = n_hold
-    ipar[K.I_GOALMODE] = int(goal_delta is not None)
-    ipar[K.I_NOMINAL] = plan.nominal
-    ipar[K.I_TERMINAL_ADJ] = int(terminal_adjoint)
-    fpar = np.zeros(K.N_FPAR)
-    fpar[K.F_DT] = scn.dt
-    fpar[K.F_EPS] = scn.dynamics.eps
-    fpar[K.F_VMAX] = scn.dynamics.vmax
-    fpar[K.F_DELTA] = 0.0 if goal_delta is None else goal_delta
-    fpar[K.F_PENALTY] = penalty
-    return {"ipar": ipar, "fpar": fpar, "goal": scn.goal_state, "Q": scn.Q, "P1": scn.P1,
-            "src": np.ascontiguousarray(scn.source_xy)}
-
-
 def _with_inside(scn: Scenario, plan: Plan, n: int, sensors: Sequence[Comparator],
                  codes: np.ndarray, targets: np.ndarray) -> tuple[Plan, np.ndarray]:
     """The plan with the per-trajectory targets appended as actuators, and the kernel's
@@ -100,7 +77,7 @@ def _with_inside(scn: Scenario, plan: Plan, n: int, sensors: Sequence[Comparator
         raise ValueError("inside targets must be modes (n,) or locations (n, 2)")
     oinside = np.column_stack([codes, index.reshape(-1) + len(plan.acts)]).astype(np.int64)
     plan = replace(plan, acts=np.concatenate([plan.acts, extra]),
-                   osens=sensor_pairs(sensors), override=True)
+                   osens=sensor_pairs(sensors))
     return plan, oinside
 
 
@@ -126,37 +103,14 @@ def model_noise(scn: Scenario) -> tuple[np.ndarray, np.ndarray, int]:
     return par, npar, pair_stride(cell.n_noise)
 
 
-_POLICY_KINDS = {K.BASE_RASTER: "raster", K.BASE_REGION: "region", K.BASE_MPC: "mpc",
-                 K.BASE_MEMORY: "memory"}
-
-
-def _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr, hbox, hist, traj,
-                   traj_act, first_index, noise_index, codes=None, mems=None):
-    """The rollout of a cell model other than the paper's, through its generated kernels:
-    one compiled loop per policy kind and world (docs/models.md §2)."""
+def model_kernels(scn: Scenario, k: int) -> ModuleType:
+    """The compiled kernels of the scenario's cell model for mode rows of width ``k``
+    (docs/models.md §2)."""
     from .models.generate import kernels_for
 
     cell = scn.cell_model
-    if plan.base not in _POLICY_KINDS:
-        raise ModelError(f"the SAC-style MPC (rule 'mig') is the point cell's; use the "
-                         f"exhaustive MPC with the {cell.kind} cell")
-    noise = noise_of(scn)
-    par, npar, stride = model_noise(scn)
-    nidx = noise_indices(len(starts), first_index, noise_index)
-    prows = cell.broken_rows(scn, acts, noise.fail) if noise.fail else acts
-    gk = kernels_for(type(cell), cell.dim, acts.shape[1], scn.n_sources, len(par))
-    noisy = npar[0] > 0.0 or npar[1] != 0.0
-    fn = getattr(gk, f"rollout_{_POLICY_KINDS[plan.base]}_{'noisy' if noisy else 'quiet'}")
-    ipar, fpar = args["ipar"], args["fpar"]
-    return fn(
-        starts, nidx, np.uint64(noise.seed), float(npar[0]), bool(npar[1]), stride,
-        int(ipar[K.I_STEPS]), bool(ipar[K.I_GOALMODE]), float(fpar[K.F_DELTA]) ** 2,
-        float(fpar[K.F_PENALTY]), int(ipar[K.I_NHOLD]), int(ipar[K.I_H]), float(fpar[K.F_DT]),
-        float(fpar[K.F_EPS]) ** 2, par, plan.raster, plan.rbox, plan.sens, plan.table,
-        args["src"], plan.osens, oinside, acts, np.ascontiguousarray(prows),
-        plan.cands, hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act,
-        np.zeros((0, 1), np.int64) if codes is None else codes, plan.mnext, plan.n_memory,
-        np.zeros((0, 1), np.int64) if mems is None else mems)
+    npar = len(cell.step_parameters(scn, noise_of(scn)))
+    return kernels_for(type(cell), cell.dim, k, scn.n_sources, npar)
 
 
 def rollout(
@@ -229,8 +183,6 @@ def rollout_with(
                  f"{n} rollouts x {nsteps} steps{' recording trajectories' if record else ''}",
                  "the number of trajectories (--n, montecarlo.n_*) or the steps (--steps, "
                  "dynamics.tf / dynamics.dt)" + (" or montecarlo.kl_grid" if histogram else ""))
-    args = kernel_args(scn, plan, steps=nsteps, goal_delta=goal_delta, penalty=penalty,
-                       n_hold=n_hold)
     if hold is None:
         hold_arr = np.full(n, -1, np.int32)
     else:
@@ -239,7 +191,7 @@ def rollout_with(
             raise ValueError(f"hold must have one entry per start ({n}); got {hold_arr.shape}")
     if histogram is not None:
         gx, gy = histogram
-        hist = np.zeros((K.N_CHUNKS, gx, gy), np.int64)
+        hist = np.zeros((lanes.N_CHUNKS, gx, gy), np.int64)
         (x0, x1), (y0, y1) = scn.bounds
         hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
     else:
@@ -251,30 +203,26 @@ def rollout_with(
     else:
         traj = np.empty((0, 1, d))
         traj_act = np.empty((0, 1), np.int32)
-    noise = noise_of(scn)
-    acts = np.ascontiguousarray(plan.acts)
-    memory = plan.base == K.BASE_MEMORY
+    memory = plan.kind == "memory"
     mems = np.zeros((n, nsteps) if memory and record else (0, 1), np.int64)
-    if memory or not isinstance(scn.cell_model, PointCell):  # the generated kernels
-        cost, final, taken = _model_rollout(scn, plan, starts, args, oinside, acts, hold_arr,
-                                            hbox, hist, traj, traj_act, first_index,
-                                            noise_index, mems=mems)
-    elif noise.quiet:
-        cost, final, taken = K.rollout(
-            starts, args["ipar"], args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table,
-            args["src"], plan.osens, oinside, acts,
-            plan.cands,
-            hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act)
-    else:
-        from .noise_kernels import rollout_noisy
-
-        npar = np.array([noise.step_sigma(scn.dt), noise.sensor])
-        nidx = noise_indices(n, first_index, noise_index)
-        cost, final, taken = rollout_noisy(
-            starts, nidx, np.uint64(noise.seed), npar, args["ipar"],
-            args["fpar"], plan.raster, plan.rbox, plan.sens, plan.table, args["src"],
-            plan.osens, oinside, acts, physical_actuators(scn, acts, noise.fail), plan.cands,
-            hold_arr, args["goal"], args["Q"], args["P1"], hbox, hist, traj, traj_act)
+    noise = noise_of(scn)
+    par, npar, stride = model_noise(scn)
+    acts = np.ascontiguousarray(plan.acts)
+    noisy = npar[0] > 0.0 or npar[1] != 0.0
+    kernel = getattr(model_kernels(scn, acts.shape[1]),
+                     f"rollout_{plan.kind}_{'noisy' if noisy else 'quiet'}", None)
+    if kernel is None:
+        raise ModelError(f"the SAC-style MPC (rule 'mig') needs the cell's insertion "
+                         f"gradient; the {scn.cell_model.kind} cell has no adjoint or jacobian")
+    cost, final, taken = kernel(
+        starts, noise_indices(n, first_index, noise_index), np.uint64(noise.seed),
+        float(npar[0]), bool(npar[1]), stride, nsteps, goal_delta is not None,
+        0.0 if goal_delta is None else float(goal_delta) ** 2, float(penalty), int(n_hold),
+        scn.horizon_steps, scn.dt, scn.dynamics.eps ** 2, par, plan.raster, plan.rbox,
+        plan.sens, plan.table, np.ascontiguousarray(scn.source_xy), plan.osens, oinside, acts,
+        physical_actuators(scn, acts, noise.fail), plan.cands, hold_arr, scn.goal_state,
+        scn.Q, scn.P1, hbox, hist, traj, traj_act, np.zeros((0, 1), np.int64), plan.mnext,
+        plan.n_memory, mems, plan.nominal)
     return RolloutResult(
         cost=cost, final=final, steps_taken=taken,
         histogram=hist.sum(axis=0) if histogram is not None else None,

@@ -208,11 +208,9 @@ def _table_arrays(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndar
     :func:`cyberfree.metrics.evaluate` draws it. Mealy tables (``memory_bits`` > 0) run in
     the loop with memory, their transitions over (region, memory) nodes."""
     from ..code_index import pair_slots, region_index
-    from ..models.generate import kernels_for
-    from ..noise import noise_of
-    from ..simulate import model_noise
+    from ..noise import noise_of, physical_actuators
+    from ..simulate import model_kernels, model_noise
 
-    cell = scn.cell_model
     k = len(sensors)
     n_nodes = len(codes)
     nmem = 1 << memory_bits
@@ -229,8 +227,8 @@ def _table_arrays(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndar
     noise = noise_of(scn)
     par, npar, stride = model_noise(scn)
     acts = mode_actuators(scn)
-    prows = np.ascontiguousarray(cell.broken_rows(scn, acts, noise.fail) if noise.fail else acts)
-    gk = kernels_for(type(cell), cell.dim, acts.shape[1], scn.n_sources, len(par))
+    prows = physical_actuators(scn, acts, noise.fail)
+    gk = model_kernels(scn, acts.shape[1])
     noisy = npar[0] > 0.0 or npar[1] != 0.0
     if memory_bits:
         fn = gk.score_memory_noisy if noisy else gk.score_memory_quiet

@@ -15,11 +15,11 @@ from types import ModuleType
 
 import numpy as np
 
-from ..noise import noise_of
+from ..noise import noise_of, physical_actuators
 from ..policies import mode_actuators
 from ..scenario import Scenario, load_scenario
 from ..sensors import Comparator, SensorError, parse_sensors, sensed_regions, sensor_pairs
-from ..simulate import model_noise
+from ..simulate import model_kernels, model_noise
 
 __all__ = ["OBSERVATIONS", "SERIAL_LANES", "CellWorld", "GymInputError", "cell_world",
            "checked_starts", "region_index", "spaces_of"]
@@ -167,15 +167,11 @@ def cell_world(scenario: Scenario | str = "paper",
         kind = observation
         codes = np.asarray(sensed_regions(scn, chosen).codes, dtype=np.int64)
     modes = _modes(scn, actuators)
-    cell = scn.cell_model
     par, npar, stride = model_noise(scn)
     noise = noise_of(scn)
     acts = mode_actuators(scn)
-    prows = np.ascontiguousarray(cell.broken_rows(scn, acts, noise.fail) if noise.fail
-                                 else acts)
-    from ..models.generate import kernels_for
-
-    gk = kernels_for(type(cell), cell.dim, acts.shape[1], scn.n_sources, len(par))
+    prows = physical_actuators(scn, acts, noise.fail)
+    gk = model_kernels(scn, acts.shape[1])
     lookup = np.zeros(0, np.int64)
     if 0 < len(chosen) <= _LUT_SENSORS:
         lookup = region_index(codes, np.arange(1 << len(chosen), dtype=np.int64))

@@ -68,7 +68,10 @@ class CellModel(ABC):
     ``noise(s, par, z)``, when given, returns what ``n_noise`` standard normal draws ``z``
     (a tuple) add to it in the noisy world (Euler-Maruyama); ``jacobian(s, row, par)``,
     when given, returns ∂step/∂s as d rows of d; the mode insertion gradient then uses the
-    adjoint, otherwise finite differences of the simulated cost.
+    adjoint, otherwise finite differences of the simulated cost. ``adjoint`` and
+    ``insertion``, given together, are a hand-derived exact adjoint of the step (the
+    ``adjoint`` method of the insertion gradient and the SAC-style MPC rule ``mig``,
+    docs/method.md §3).
     """
 
     #: the name a scenario's ``[model] kind`` uses
@@ -92,11 +95,15 @@ class CellModel(ABC):
     #: i's is lower), or None: ``max(r², ε²)`` at the position (the concentration 1/r² of
     #: docs/method.md §7.1, compared without a division)
     reading: ClassVar[Callable[..., float] | None] = None
+    #: the exact adjoint of the step, ``adjoint(s, s1, row, par, lam) -> λᵀ ∂s1/∂s`` (s1 the
+    #: step from s under row, λ = ∂J/∂s1; the stage cost's gradient is added by the
+    #: generator), or None
+    adjoint: ClassVar[Callable[..., tuple] | None] = None
+    #: with ``adjoint``: the insertion gradient at s of mode row against the nominal row,
+    #: ``insertion(s, s1, row, nominal, par, lam) -> float`` (s1 the nominal's step)
+    insertion: ClassVar[Callable[..., float] | None] = None
     #: a mode row may be any attraction point (sensing first, continuous MPC)
     continuous_actuation: ClassVar[bool] = False
-    #: the insertion gradient has a hand-derived exact adjoint (the ``adjoint`` method and
-    #: the SAC-style MPC rule ``mig``, docs/method.md §3)
-    exact_insertion_gradient: ClassVar[bool] = False
     #: mode n attracts the cell to source n, so the workspace's numbered sources name the
     #: modes (no legend of mode names in the figures)
     modes_are_sources: ClassVar[bool] = False

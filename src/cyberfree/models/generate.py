@@ -62,15 +62,24 @@ def _par_tuple(array: str, npar: int) -> str:
 
 
 def _quad(M: str, e: list[str], diag: bool) -> str:
-    """(s − goal)ᵀ M (s − goal), unrolled row by row (the order of the hand-tuned loops);
-    ``diag`` drops the products by an off-diagonal zero (the same sum for finite e)."""
+    """(s − goal)ᵀ M (s − goal), unrolled row by row; ``diag`` (Q diagonal, the goal at
+    rest past the position: :func:`cyberfree.lanes.rest_diagonal`) drops the products by an
+    off-diagonal zero and the subtractions of a +0 goal coordinate (the same sum for finite
+    e, bit for bit)."""
     if diag:
+        e = [e[i] if i < 2 else _plain(e[i]) for i in range(len(e))]
         return " + ".join(f"{e[i]} * ({M}d{i} * {e[i]})" for i in range(len(e)))
     rows = []
     for i in range(len(e)):
         inner = " + ".join(f"{M}[{i}, {j}] * {e[j]}" for j in range(len(e)))
         rows.append(f"{e[i]} * ({inner})")
     return " + ".join(rows)
+
+
+def _plain(e: str) -> str:
+    """``(x - g)`` as ``x``: a coordinate whose goal is +0 (x − (+0) is x, bit for bit)."""
+    m = re.fullmatch(r"\((\S+) - g\d+\)", e)
+    return m.group(1) if m else e
 
 
 class _Text:
@@ -112,6 +121,33 @@ def _read_all(t: _Text, indent: int, has_reading: bool, st: list[str], nsrc: int
         for u in range(nsrc)])
 
 
+#: a block's scratch arrays and how each starts: the lanes' state, rows and draws (d, k
+#: and the draw count nz of the model), costs, keys, modes, readings, codes and records
+_SCRATCH = {
+    "S": "np.empty(({d}, BLOCK))", "R": "np.empty(({k}, BLOCK))",
+    "Z": "np.zeros(({nz}, BLOCK))", "Js": "np.zeros(BLOCK)",
+    "keys": "np.empty(BLOCK, np.uint64)", "ctrs": "np.empty(BLOCK, np.uint64)",
+    "acc": "np.zeros(BLOCK, np.int64)", "hl": "np.full(BLOCK, -1, np.int64)",
+    "live": "np.empty(BLOCK, np.bool_)", "done_at": "np.empty(BLOCK, np.int64)",
+    "ocodes": "np.full(BLOCK, -1, np.int64)", "oacts": "np.zeros(BLOCK, np.int64)",
+    "ld": "np.zeros((npad, BLOCK))", "ln": "np.zeros((npad, BLOCK))",
+    "cb": "np.zeros(BLOCK, np.int64)", "co": "np.zeros(BLOCK, np.int64)",
+    "mem": "np.zeros(BLOCK, np.int64)", "cell": "np.zeros(BLOCK, np.int32)",
+    "s0": "np.empty({d})", "dscr": "np.empty(cands.shape[0])",
+    "rd": "np.zeros(BLOCK, np.int64)", "prev": "np.zeros(BLOCK, np.int64)",
+    "run": "np.zeros(BLOCK, np.int64)", "hb": "np.zeros(BLOCK, np.int64)",
+}
+
+
+def _scratch(t: _Text, indent: int, names: str, d: int, k: int, nz: int) -> None:
+    """Allocate a block's scratch ``names`` in the function that uses it: arrays it owns,
+    which the compiler knows alias nothing, so its lane loops vectorise (an array passed
+    in may alias another, which keeps a loop with a store scalar)."""
+    t(indent, "npad = 2 * ((src.shape[0] + 1) // 2)",
+      *[f"{name} = {_SCRATCH[name].format(d=d, k=k, nz=max(nz, 1))}"
+        for name in names.split(", ")])
+
+
 def _draw_lines(t: _Text, indent: int, nz: int, ctr0: str) -> None:
     """A lane's ``nz`` normal draws of a step into ``Z``: pair 0 at counter ``ctr0``, the
     third and later draws past the receptor noises' pairs."""
@@ -124,16 +160,25 @@ def _draw_lines(t: _Text, indent: int, nz: int, ctr0: str) -> None:
             t(indent, f"Z[{a}, lane] = normal_pair(keys[lane], {ctr})[0]")
 
 
-def _rows_and_draws(t: _Text, indent: int, k: int, nz: int, drawn: bool) -> None:
+def _rows_and_draws(t: _Text, indent: int, k: int, nz: int, drawn: bool,
+                    gather: bool = True) -> None:
     """Gather every lane's applied row into ``R`` (the step loop is then arithmetic) and,
     when ``drawn``, its step's normal draws into ``Z``."""
-    t(indent, "for lane in range(BLOCK):  # gather the applied rows",
-      "    a = np.uint32(acc[lane])",
-      *[f"    R[{j}, lane] = prows[a, {j}]" for j in range(k)])
+    if gather:
+        t(indent, "for lane in range(BLOCK):  # gather the applied rows",
+          "    a = np.uint32(acc[lane])",
+          *[f"    R[{j}, lane] = prows[a, {j}]" for j in range(k)])
     if drawn:
         t(indent, "if draws:",
           "    for lane in range(BLOCK):")
         _draw_lines(t, indent + 2, nz, "ctr")
+
+
+#: the lookup grid of a policy kind (:func:`cyberfree.lanes.lookup_rows`): a raster's
+#: cells, a region table's codes, or none
+_LOOKUP = {"raster": "raster.shape[0], raster.shape[1], raster",
+           "region": "1, table.shape[0], table.reshape(1, -1)",
+           "none": "1, 1, np.zeros((1, 1), np.int64)"}
 
 
 def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: str,
@@ -145,48 +190,35 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     args = ("starts, nidx, skey, sensor, draws, stride, steps, goalmode, delta2, penalty, "
             "nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside, rows, "
             "prows, cands, hold, goal, Q, P1, diag, hbox, hist, traj, traj_act, codes, cost, "
-            "final, taken, mnext, nmem, mems")
-    scratch = "S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, mem"
+            "final, taken, mnext, nmem, mems, nominal, lact, lrow")
+    scratch = ("S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, mem, "
+               "cell, s0, dscr")
     t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
       f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2, penalty,",
       "        nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside,",
       "        rows, prows, cands, hold, goal, Q, P1, hbox, hist, traj, traj_act, codes, mnext,",
-      "        nmem, mems):",
+      "        nmem, mems, nominal):",
       f'    """{policy} policy in the {"noisy" if noisy else "quiet"} world (see '
       ':func:`cyberfree.simulate.rollout`): blocks of lanes over fixed chunks."""',
       "    n = starts.shape[0]",
       "    skey = seed_key(nseed)",
-      "    diag = is_diagonal(Q)",
+      "    diag = rest_diagonal(Q, goal)",
       f"    pt = {_par_tuple('par', npar)}",
       "    cost = np.zeros(n)",
       f"    final = np.empty((n, {d}))",
       "    taken = np.zeros(n, np.int64)",
       "    nblocks = (n + BLOCK - 1) // BLOCK",
-      "    npad = 2 * ((src.shape[0] + 1) // 2)",
+      f"    lact, lrow = lookup_rows({_LOOKUP.get(policy, _LOOKUP['none'])}, prows)",
       "    for c in prange(N_CHUNKS):",
-      f"        S = np.empty(({d}, BLOCK))",
-      f"        R = np.empty(({k}, BLOCK))",
-      f"        Z = np.zeros(({max(nz, 1)}, BLOCK))",
-      "        Js = np.empty(BLOCK)",
-      "        keys = np.empty(BLOCK, np.uint64)",
-      "        acc = np.zeros(BLOCK, np.int64)",
-      "        hl = np.full(BLOCK, -1, np.int64)",
-      "        live = np.empty(BLOCK, np.bool_)",
-      "        done_at = np.empty(BLOCK, np.int64)",
-      "        ocodes = np.full(BLOCK, -1, np.int64)",
-      "        oacts = np.zeros(BLOCK, np.int64)",
-      "        ld = np.zeros((npad, BLOCK))",
-      "        cb = np.zeros(BLOCK, np.int64)",
-      "        co = np.zeros(BLOCK, np.int64)",
-      "        mem = np.zeros(BLOCK, np.int64)",
       "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
-      f"            _block_{name}({scratch}, b * BLOCK, c, {args.replace(' par,', ' pt,')})",
+      f"            _block_{name}(b * BLOCK, c, {args.replace(' par,', ' pt,')})",
       "    return cost, final, taken", "", "")
     t(0, "@njit(cache=True, error_model='numpy')",
-      f"def _block_{name}({scratch}, i0, c, {args}):",
+      f"def _block_{name}(i0, c, {args}):",
       '    """One block of lanes from its starts to its costs (a function of its own: the',
-      '    parallel loop stays small, so it compiles fast)."""',
-      "    n = starts.shape[0]",
+      '    parallel loop stays small, so it compiles fast)."""')
+    _scratch(t, 1, scratch, d, k, nz)
+    t(0, "    n = starts.shape[0]",
       "    nsrc = src.shape[0]",
       "    per_traj = oinside.shape[0] > 0",
       "    do_hist = hist.shape[0] > 0",
@@ -196,6 +228,8 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "    do_mems = mems.shape[0] > 0",
       "    nxm1 = raster.shape[0] - 1.0",
       "    nym1 = raster.shape[1] - 1.0",
+      "    ny = np.int32(raster.shape[1])",
+      "    direct = not per_traj and nhold == 0  # the looked-up rows are the applied ones",
       *[f"    g{q} = goal[{q}]" for q in range(d)],
       *[f"    Qd{q} = Q[{q}, {q}]" for q in range(d)])
     body = len(t.lines)
@@ -236,10 +270,10 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     if noisy:
         t(5, "if sensor > 0.0:",
           "    block_receptor_noise(ld, nsrc, keys, ctr, sensor)")
+    lookup = policy in ("raster", "region")  # a lookup index per lane: cell or code
+    index = "cell" if policy == "raster" else "cb"
     if policy == "region":
         t(4, "block_codes(ld, sens, cb)",
-          "for lane in range(BLOCK):",
-          "    acc[lane] = table[cb[lane]]",
           "if do_codes:",
           "    for lane in range(m):",
           "        if live[lane]:",
@@ -258,23 +292,44 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
           "    for lane in range(m):",
           "        if live[lane]:",
           "            codes[i0 + lane, k] = cb[lane]")
-    elif policy == "raster":
+    elif policy == "raster":  # int32 cells: a vector convert
         t(4, "for lane in range(BLOCK):",
           "    fx = min(max((S[0, lane] - rbox[0]) * rbox[2], 0.0), nxm1)",
           "    fy = min(max((S[1, lane] - rbox[1]) * rbox[3], 0.0), nym1)",
-          "    acc[lane] = raster[np.uint32(np.int32(fx)), np.uint32(np.int32(fy))]")
-    else:  # MPC over held modes: one scalar search per live lane, noiseless predictions
+          "    cell[lane] = np.int32(fx) * ny + np.int32(fy)")
+    elif policy == "mpc":  # over held modes: one search per live lane, noiseless predictions
         t(4, "for lane in range(m):",
           "    if live[lane]:",
           f"        acc[lane] = mpc_hold({s_lane}, H, dt, par, rows, cands, goal, Q, P1)")
-    t(4, "if per_traj:",
+    elif policy == "mig":  # SAC-style: the most negative insertion gradient, noiseless
+        t(4, "for lane in range(m):",
+          "    if live[lane]:",
+          *[f"        s0[{q}] = S[{q}, lane]" for q in range(d)],
+          "        acc[lane] = mig_choose(s0, H, dt, eps2, par, raster, rbox, sens, table, src,",
+          "                               rows, cands, goal, Q, P1, nominal, dscr)")
+    ind = 4
+    if lookup:  # the rows of the looked-up index in one gather, unless overridden or held
+        t(4, "if direct:",
+          "    for lane in range(BLOCK):",
+          f"        li = np.uint32({index}[lane])",
+          *[f"        R[{j}, lane] = lrow[{j}, li]" for j in range(k)],
+          "    if do_traj:",
+          "        for lane in range(m):",
+          f"            acc[lane] = lact[np.uint32({index}[lane])]",
+          "else:",
+          "    for lane in range(BLOCK):",
+          f"        acc[lane] = lact[np.uint32({index}[lane])]")
+        ind = 5
+    t(ind, "if per_traj:",
       "    block_codes(ld, osens, co)",
       "    for lane in range(BLOCK):",
       "        acc[lane] = oacts[lane] if co[lane] == ocodes[lane] else acc[lane]",
       "if k < nhold:",
       "    for lane in range(BLOCK):",
       "        acc[lane] = hl[lane] if hl[lane] >= 0 else acc[lane]")
-    _rows_and_draws(t, 4, k, nz, noisy and has_noise)
+    _rows_and_draws(t, ind, k, nz, False)
+    if noisy and has_noise:
+        _rows_and_draws(t, 4, k, nz, True, gather=False)
     _steps(t, 4, d, nz, noisy and has_noise, _tuple([f"R[{j}, lane]" for j in range(k)]))
     t(4, "if do_traj:",
       "    for lane in range(m):",
@@ -376,21 +431,23 @@ def _lookup_one(t: _Text, indent: int, st: list[str], has_reading: bool) -> None
       "    a = raster[int(fx), int(fy)]")
 
 
-def _mig(t: _Text, d: int, k: int, npar: int, has_reading: bool, has_jacobian: bool) -> None:
+def _mig(t: _Text, d: int, k: int, npar: int, has_reading: bool, variant: str) -> None:
+    """The mode insertion gradient at a state (``_mig_{variant}``, ``mig_batch_{variant}``):
+    the nominal predicted without noise for H steps, λ = ∂J/∂s back through each step, the
+    stage cost's gradient added; ``adjoint``: the model's exact adjoint and insertion
+    (docs/method.md §3), ``jacobian``: λ through the model's Jacobian and
+    ``d_i = λᵀ(f(s₀, i) − f(s₀, nominal))/dt`` (docs/models.md §4)."""
     row = _tuple([f"rows[a, {j}]" for j in range(k)])
     xl = [f"xs[kk, {q}]" for q in range(d)]
     xs = _tuple(xl)
+    nxt = _tuple([f"xs[kk + 1, {q}]" for q in range(d)])
+    lam = _tuple([f"lam[{q}]" for q in range(d)])
     t(0, "@njit(cache=True, error_model='numpy')",
-      "def _mig(s0, H, dt, eps2, terminal, region, par, raster, rbox, sens, table, src, rows,",
-      "         modes, goal, Q, P1, nominal_fixed, out):",
-      '    """Mode insertion gradients at s0 from the model\'s Jacobian (docs/models.md §4):',
-      "    the nominal predicted without noise for H steps, the adjoint λ = ∂J/∂s₁ back",
-      '    through the Jacobians, d_i = λᵀ(f(s₀, i) − f(s₀, nominal))/dt."""',
+      f"def _mig_{variant}(s0, H, dt, eps2, terminal, region, par, raster, rbox, sens, table,",
+      "         src, rows, modes, goal, Q, P1, nominal_fixed, out):",
+      '    """Insertion gradients at s0 of every row of ``modes`` into ``out``."""',
       f"    xs = np.empty((H + 1, {d}))",
       "    aa = np.empty(H, np.int64)",
-      f"    jac = np.empty(({d}, {d}))",
-      f"    lam = np.empty({d})",
-      f"    tmp = np.empty({d})",
       f"    for q in range({d}):",
       "        xs[0, q] = s0[q]",
       "    for kk in range(H):",
@@ -400,52 +457,60 @@ def _mig(t: _Text, d: int, k: int, npar: int, has_reading: bool, has_jacobian: b
     _lookup_one(t, 3, xl, has_reading)
     t(2, "aa[kk] = a",
       f"{', '.join(f'xs[kk + 1, {q}]' for q in range(d))} = model_step({xs}, {row}, par)")
-    t(1, f"for i in range({d}):",
-      "    r = 0.0",
-      f"    for j in range({d}):",
-      "        r += (Q[i, j] + Q[j, i]) * (xs[H, j] - goal[j])",
-      "    lam[i] = dt * r",
-      "    if terminal:",
-      "        r = 0.0",
-      f"        for j in range({d}):",
-      "            r += (P1[i, j] + P1[j, i]) * (xs[H, j] - goal[j])",
-      "        lam[i] += r",
+    t(1, "Qs = Q + Q.T",
+      "e = xs[H] - goal",
+      "lam = dt * (Qs @ e)  # λ = ∂J/∂s_H",
+      "if terminal:",
+      "    lam += (P1 + P1.T) @ e",
       "for kk in range(H - 1, 0, -1):",
       "    a = aa[kk]")
-    if has_jacobian:
-        t(2, f"jt = model_jacobian({xs}, {row}, par)",
-          f"for i in range({d}):",
-          f"    for j in range({d}):",
-          "        jac[i, j] = jt[i][j]")
-    t(1, f"    for j in range({d}):",
-      "        r = 0.0",
-      f"        for i in range({d}):",
-      "            r += jac[i, j] * lam[i]",
-      "        g = 0.0",
-      f"        for i in range({d}):",
-      "            g += (Q[j, i] + Q[i, j]) * (xs[kk, i] - goal[i])",
-      "        tmp[j] = r + dt * g",
-      f"    for j in range({d}):",
-      "        lam[j] = tmp[j]",
-      f"s = {_tuple([f's0[{q}]' for q in range(d)])}",
+    if variant == "adjoint":
+        t(2, f"adj = model_adjoint({xs}, {nxt}, {row}, par, {lam})")
+    else:
+        vjp = [" + ".join(f"jt[{i}][{j}] * lam[{i}]" for i in range(d)) for j in range(d)]
+        t(2, f"jt = model_jacobian({xs}, {row}, par)", f"adj = {_tuple(vjp)}")
+    t(2, "gl = dt * (Qs @ (xs[kk] - goal))",
+      *[f"lam[{q}] = adj[{q}] + gl[{q}]" for q in range(d)])
+    s0 = _tuple([f"s0[{q}]" for q in range(d)])
+    s1 = _tuple([f"xs[1, {q}]" for q in range(d)])
+    t(1, "a = aa[0]",
+      f"nom = {row}",
       "for mi in range(modes.shape[0]):",
-      "    a = modes[mi]",
-      f"    nxt = model_step(s, {row}, par)",
-      "    r = 0.0",
-      f"    for q in range({d}):",
-      "        r += lam[q] * (nxt[q] - xs[1, q])",
-      "    out[mi] = r / dt", "", "")
+      "    a = modes[mi]")
+    if variant == "adjoint":
+        t(2, f"out[mi] = model_insertion({s0}, {s1}, {row}, nom, par, {lam})")
+    else:
+        t(2, f"nx = model_step({s0}, {row}, par)",
+          f"out[mi] = ({' + '.join(f'lam[{q}] * (nx[{q}] - xs[1, {q}])' for q in range(d))}) / dt")
+    t(0, "", "")
     t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
-      "def mig_batch(states, H, dt, eps2, terminal, region, par_array, raster, rbox, sens, table,",
-      "              src, rows, modes, goal, Q, P1, nominal_fixed):",
-      '    """:func:`_mig` for many states at once, shape (n, len(modes))."""',
+      f"def mig_batch_{variant}(states, H, dt, eps2, terminal, region, par_array, raster, rbox,",
+      "                sens, table, src, rows, modes, goal, Q, P1, nominal_fixed):",
+      f'    """:func:`_mig_{variant}` for many states at once, shape (n, len(modes))."""',
       f"    par = {_par_tuple('par_array', npar)}",
       "    n = states.shape[0]",
       "    out = np.empty((n, modes.shape[0]))",
       "    for i in prange(n):",
-      "        _mig(states[i], H, dt, eps2, terminal, region, par, raster, rbox, sens, table,",
-      "             src, rows, modes, goal, Q, P1, nominal_fixed, out[i])",
+      f"        _mig_{variant}(states[i], H, dt, eps2, terminal, region, par, raster, rbox, sens,",
+      "                 table, src, rows, modes, goal, Q, P1, nominal_fixed, out[i])",
       "    return out", "", "")
+
+
+def _mig_choose(t: _Text, variant: str) -> None:
+    t(0, "@njit(cache=True, error_model='numpy')",
+      "def mig_choose(s0, H, dt, eps2, par, raster, rbox, sens, table, src, rows, cands, goal,",
+      "               Q, P1, nominal, out):",
+      '    """The SAC-style MPC\'s mode at s0 (docs/method.md §2): the candidate with the most',
+      '    negative insertion gradient against the nominal held, else the nominal."""',
+      f"    _mig_{variant}(s0, H, dt, eps2, False, False, par, raster, rbox, sens, table, src,",
+      "             rows, cands, goal, Q, P1, nominal, out)",
+      "    besta = nominal",
+      "    best = 0.0",
+      "    for c in range(cands.shape[0]):",
+      "        if out[c] < best:",
+      "            best = out[c]",
+      "            besta = cands[c]",
+      "    return besta", "", "")
 
 
 def _state_codes(t: _Text, d: int, nsrc: int, npar: int, has_reading: bool) -> None:
@@ -494,7 +559,7 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
     name = f"score_{'memory' if memory else 'tables'}_{world}"
     block = f"_score_memory_block_{world}" if memory else "_score_block"
     mtab = ", mnext, nmem" if memory else ""  # a Mealy table's next states and their count
-    mscr, mrow = (", mem", ", mnext[tb], nmem") if memory else ("", "")
+    mrow = ", mnext[tb], nmem" if memory else ""
     st = [f"S[{q}, lane]" for q in range(d)]
     s_lane = _tuple(st)
     row = _tuple([f"R[{j}, lane]" for j in range(k)])
@@ -520,7 +585,7 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "    k_bits = sens.shape[0] + mbits" if memory else "    k_bits = sens.shape[0]",
       "    pair_shift = 64 - int(np.log2(n_slots))",
       "    skey = seed_key(nseed)",
-      "    diag = is_diagonal(Q)",
+      "    diag = rest_diagonal(Q, goal)",
       "    cost = np.empty((n_tab, n))",
       f"    final = np.empty((n_tab, n, {d}))",
       "    hist = np.zeros((n_tab, gx, gy), np.int64)",
@@ -528,28 +593,12 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "    pair_counts = np.zeros((n_tab, n_slots), np.int64)",
       "    full = np.zeros(n_tab, np.bool_)",
       "    nblocks = (n + BLOCK - 1) // BLOCK",
-      "    npad = 2 * ((src.shape[0] + 1) // 2)",
       "    for tb in prange(n_tab):",
-      f"        S = np.empty(({d}, BLOCK))",
-      f"        R = np.empty(({k}, BLOCK))",
-      f"        Z = np.zeros(({max(nz, 1)}, BLOCK))",
-      "        Js = np.empty(BLOCK)",
-      "        keys = np.empty(BLOCK, np.uint64)",
-      "        ld = np.zeros((npad, BLOCK))",
-      "        cb = np.zeros(BLOCK, np.int64)",
-      "        ln = np.zeros((npad, BLOCK))",
-      "        rd = np.zeros(BLOCK, np.int64)",
-      "        prev = np.zeros(BLOCK, np.int64)",
-      "        run = np.zeros(BLOCK, np.int64)",
-      "        acc = np.zeros(BLOCK, np.int64)",
-      "        hb = np.zeros(BLOCK, np.int64)",
-      *(["        mem = np.zeros(BLOCK, np.int64)", "        tdir = np.zeros(BLOCK, np.int64)"]
-        if memory else ["        tdir = modes[tb][direct]  # code → mode in one gather where "
-                        "codes index directly"]),
+      "        tdir = np.zeros(BLOCK, np.int64)" if memory else
+      "        tdir = modes[tb][direct]  # code → mode in one gather where codes index directly",
       "        for b in range(nblocks):",
       f"            full[tb] |= {block}(",
-      f"                S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb, tdir{mscr}, "
-      "b * BLOCK,",
+      "                tdir, b * BLOCK,",
       "                tb, starts, nidx, skey, sensor, draws, stride, steps, dt, eps2, pt, sens,",
       f"                modes[tb]{mrow}, direct, node_keys, node_vals, "
       "node_shift, n_nodes, k_bits,",
@@ -557,13 +606,15 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "                gy, pair_keys[tb], pair_counts[tb], cost[tb], final[tb])",
       "    return cost, final, hist, pair_keys, pair_counts, full", "", "")
     t(0, "@njit(cache=True, error_model='numpy')",
-      f"def {block}(S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb, tdir{mscr}, i0, tb,",
+      f"def {block}(tdir, i0, tb,",
       "                 starts, nidx, skey, sensor, draws, stride, steps, dt, eps2, par, sens,",
       f"                 table{mtab}, direct, node_keys, node_vals, node_shift, n_nodes, k_bits,",
       "                 pair_shift, src, prows, goal, Q, P1, diag, hbox, hist, gy, pkeys,",
       "                 pcounts, cost, final):",
-      '    """One block of lanes of one table; True when its transition slots ran out."""',
-      "    n = starts.shape[0]",
+      '    """One block of lanes of one table; True when its transition slots ran out."""')
+    _scratch(t, 1, "S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb"
+             + (", mem" if memory else ""), d, k, nz)
+    t(0, "    n = starts.shape[0]",
       "    nsrc = src.shape[0]",
       "    full = False",
       "    is_direct = direct.shape[0] > 0",
@@ -674,14 +725,14 @@ caches the compiled loops beside this file."""
 import numpy as np
 from numba import njit, prange
 
-from cyberfree.kernels import BLOCK, N_CHUNKS, goal_outcome, _bin as bin_position
-from cyberfree.kernels import _is_diagonal as is_diagonal
+from cyberfree.lanes import BLOCK, N_CHUNKS, bin_position, block_codes, block_receptor_noise
+from cyberfree.lanes import fast_log, goal_outcome, lane_key, lookup_rows, normal_pair
+from cyberfree.lanes import rest_diagonal, seed_key
 from cyberfree.models.generate import _binding
-from cyberfree.noise_kernels import block_codes, block_receptor_noise, lane_key, normal_pair
-from cyberfree.noise_kernels import seed_key
 from cyberfree.code_index import add_pairs as count_pairs, node_of
 
-model_step, model_noise, model_reading, model_jacobian = _binding({key!r})
+(model_step, model_noise, model_reading, model_jacobian, model_adjoint,
+ model_insertion) = _binding({key!r})
 
 
 '''
@@ -693,15 +744,20 @@ def source_text(cls: type[CellModel], key: str, d: int, k: int, nsrc: int, npar:
     nz = cls.n_noise
     has_noise = getattr(cls, "noise", None) is not None
     has_reading = cls.reading is not None
-    has_jacobian = cls.jacobian is not None
+    variants = [v for v in ("adjoint", "jacobian") if getattr(cls, v) is not None]
     t = _Text()
     t.lines.append(_HEADER.format(model=f"{cls.__module__}:{cls.__qualname__}", d=d, k=k,
                                   nz=nz, nsrc=nsrc, npar=npar, key=key))
     _mpc(t, d, k)
-    for policy in ("raster", "region", "memory", "mpc"):
+    for variant in variants:
+        _mig(t, d, k, npar, has_reading, variant)
+    policies = ["raster", "region", "memory", "mpc"]
+    if variants:  # the SAC-style MPC, through the exact adjoint where the model has one
+        _mig_choose(t, variants[0])
+        policies.append("mig")
+    for policy in policies:
         for noisy in (False, True):
             _rollout(t, d, k, nz, nsrc, npar, policy, noisy, has_noise, has_reading)
-    _mig(t, d, k, npar, has_reading, has_jacobian)
     _state_codes(t, d, nsrc, npar, has_reading)
     for memory in (False, True):
         for noisy in (False, True):
@@ -727,7 +783,9 @@ def _params(fn: object) -> tuple[str, ...]:
 
 #: what the generated loops call: (name, parameters) of each of a model's functions
 PROTOCOL = {"step": ("s", "row", "par"), "noise": ("s", "par", "z"),
-            "reading": ("s", "sx", "sy", "par", "eps2"), "jacobian": ("s", "row", "par")}
+            "reading": ("s", "sx", "sy", "par", "eps2"), "jacobian": ("s", "row", "par"),
+            "adjoint": ("s", "s1", "row", "par", "lam"),
+            "insertion": ("s", "s1", "row", "nominal", "par", "lam")}
 
 
 def check_protocol(cls: type[CellModel]) -> None:
@@ -747,10 +805,13 @@ def check_protocol(cls: type[CellModel]) -> None:
                 f"{cls.__name__}.{name} takes ({', '.join(got)}){old}; the kernel generator "
                 f"calls {name}({', '.join(want)}) with s and row as tuples and uses what it "
                 "returns (docs/models.md §2)")
+    if (getattr(cls, "adjoint", None) is None) != (getattr(cls, "insertion", None) is None):
+        raise ModelError(f"{cls.__name__} gives one of adjoint and insertion; the exact "
+                         "insertion gradient needs both (docs/models.md §4)")
 
 
 #: the modules whose functions the generated text calls (inlined, so compiled into it)
-_FLOOR = ("cyberfree.models.generate", "cyberfree.kernels", "cyberfree.noise_kernels",
+_FLOOR = ("cyberfree.models.generate", "cyberfree.lanes",
           "cyberfree.code_index", "cyberfree.vmath")
 
 
@@ -827,32 +888,27 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise:
     s_lane = _tuple(st)
     args = ("states, nidx, kstep, move, skey, sensor, draws, stride, steps, dt, eps2, par, "
             "sens, src, prows, goal, Q, P1, diag, modes, cost, codes")
-    scratch = "S, R, Z, Js, ld, cb, keys, ctrs"
-    alloc = [f"S = np.empty(({d}, BLOCK))", f"R = np.empty(({k}, BLOCK))",
-             f"Z = np.zeros(({max(nz, 1)}, BLOCK))", "Js = np.zeros(BLOCK)",
-             "ld = np.zeros((npad, BLOCK))", "cb = np.zeros(BLOCK, np.int64)",
-             "keys = np.empty(BLOCK, np.uint64)", "ctrs = np.empty(BLOCK, np.uint64)"]
     head = [f"    pt = {_par_tuple('par', npar)}", "    n = states.shape[0]",
-            "    skey = seed_key(nseed)", "    diag = is_diagonal(Q)",
+            "    skey = seed_key(nseed)", "    diag = rest_diagonal(Q, goal)",
             "    cost = np.zeros(n)", "    codes = np.empty(n, np.int64)",
-            "    nblocks = (n + BLOCK - 1) // BLOCK",
-            "    npad = 2 * ((src.shape[0] + 1) // 2)"]
+            "    nblocks = (n + BLOCK - 1) // BLOCK"]
     sig = ("(states, nidx, kstep, move, nseed, sensor, draws, stride, steps, dt, eps2, par, "
            "sens, src, prows, goal, Q, P1, modes)")
-    call = f"_block_advance({scratch}, b * BLOCK, {args.replace(' par,', ' pt,')})"
+    call = f"_block_advance(b * BLOCK, {args.replace(' par,', ' pt,')})"
     t(0, "@njit(cache=True, parallel=True, error_model='numpy')", f"def advance{sig}:",
       '    """Lanes (n, d) one step each, in place; returns (stage costs, codes): blocks of',
       '    lanes over fixed chunks."""', *head,
-      "    for c in prange(N_CHUNKS):", *[f"        {a}" for a in alloc],
+      "    for c in prange(N_CHUNKS):",
       "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
       f"            {call}", "    return cost, codes", "", "")
     t(0, "@njit(cache=True, error_model='numpy')", f"def advance_serial{sig}:",
       '    """:func:`advance` in one thread (a few lanes: no thread start-up)."""', *head,
-      *[f"    {a}" for a in alloc], "    for b in range(nblocks):", f"        {call}",
+      "    for b in range(nblocks):", f"        {call}",
       "    return cost, codes", "", "")
-    t(0, "@njit(cache=True, error_model='numpy')", f"def _block_advance({scratch}, i0, {args}):",
-      '    """One block of lanes one step (or, not moving, its readings)."""',
-      "    n = states.shape[0]", "    nsrc = src.shape[0]",
+    t(0, "@njit(cache=True, error_model='numpy')", f"def _block_advance(i0, {args}):",
+      '    """One block of lanes one step (or, not moving, its readings)."""')
+    _scratch(t, 1, "S, R, Z, Js, ld, cb, keys, ctrs", d, k, nz)
+    t(0, "    n = states.shape[0]", "    nsrc = src.shape[0]",
       *[f"    g{q} = goal[{q}]" for q in range(d)],
       *[f"    Qd{q} = Q[{q}, {q}]" for q in range(d)],
       "    m = min(BLOCK, n - i0)",
@@ -905,7 +961,6 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise:
 def _lanes_text(cls: type[CellModel], d: int, k: int, nsrc: int, npar: int) -> str:
     """The step-N-lanes shape (:func:`_advance`), appended to a model's generated module."""
     t = _Text()
-    t(0, "from cyberfree.noise_kernels import _log as fast_log  # noqa: E402", "", "")
     _advance(t, d, k, cls.n_noise, nsrc, npar, getattr(cls, "noise", None) is not None,
              cls.reading is not None)
     return t.text()

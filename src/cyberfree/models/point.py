@@ -2,8 +2,9 @@
 
 State (x, y, vx, vy); mode 0 is σ0 and mode n attracts to source n, a row ``(x, y, w)``:
 acceleration ``w · (sign(x_s − x), sign(y_s − y)) / max(r, ε)²``, semi-implicit Euler with the
-speed clipped to vmax. Its arithmetic is that of :mod:`cyberfree.kernels`, which keeps
-hand-tuned lockstep loops for this cell (the paper's numbers, bit for bit).
+speed clipped to vmax. It runs through the generated kernels like every cell
+(docs/models.md §2); its ``adjoint`` and ``insertion`` give the exact discrete adjoint of
+this integrator (docs/method.md §3), so its insertion gradients are the paper's.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit
 
-from ..kernels import _fsign, _lane_step
 from ..noise_model import NoiseModel
 from .base import CellModel, ScenarioView
 
@@ -24,11 +24,75 @@ P_DT, P_VMAX, P_EPS, P_SIGMA = range(4)
 
 
 @njit(cache=True, inline="always")
+def _fsign(v):
+    """The sign of v as a float (-1.0, 0.0 or 1.0) from two compare-and-masks: no integer
+    round trip, so a lane loop stays vectorised."""
+    return (1.0 if v > 0.0 else 0.0) - (1.0 if v < 0.0 else 0.0)
+
+
+@njit(cache=True, inline="always")
+def _accel(x, y, row, eps2):
+    """Acceleration ``w · (sign(x_s − x), sign(y_s − y)) / max(r, ε)²`` towards row
+    (x_s, y_s, w); σ0 (w = 0) gives ±0, no branch."""
+    dx = row[0] - x
+    dy = row[1] - y
+    inv = row[2] / max(dx * dx + dy * dy, eps2)
+    return inv * _fsign(dx), inv * _fsign(dy)
+
+
+@njit(cache=True, inline="always")
 def point_step(s, row, par):
-    """One semi-implicit Euler step towards the actuator row (x_s, y_s, w)."""
+    """One semi-implicit Euler step towards the actuator row (x_s, y_s, w):
+    ``v ← clip(v + dt·a)``, ``p ← p + dt·v``."""
     x, y, vx, vy = s
-    return _lane_step(x, y, vx, vy, row[0], row[1], row[2], par[P_DT], par[P_VMAX],
-                      par[P_EPS] ** 2)
+    dt = par[P_DT]
+    vmax = par[P_VMAX]
+    ax, ay = _accel(x, y, row, par[P_EPS] ** 2)
+    vx = min(max(vx + dt * ax, -vmax), vmax)
+    vy = min(max(vy + dt * ay, -vmax), vmax)
+    return x + dt * vx, y + dt * vy, vx, vy
+
+
+@njit(cache=True, inline="always")
+def _velocity_adjoint(s1, par, lam):
+    """∂J/∂u of the pre-clip velocity u = v + dt·a, from λ = ∂J/∂s₁ (zero where s₁'s speed
+    is clipped)."""
+    dt = par[P_DT]
+    vmax = par[P_VMAX]
+    gu0 = lam[2] + dt * lam[0] if abs(s1[2]) < vmax else 0.0
+    gu1 = lam[3] + dt * lam[1] if abs(s1[3]) < vmax else 0.0
+    return gu0, gu1
+
+
+@njit(cache=True, inline="always")
+def point_adjoint(s, s1, row, par, lam):
+    """λᵀ ∂s₁/∂s through the step from s to s₁ under row: the sign terms have zero
+    derivative, 1/r² does not (∂(w/r²)/∂p = 2w·d/r⁴ with d = source − position)."""
+    dt = par[P_DT]
+    eps2 = par[P_EPS] ** 2
+    gu0, gu1 = _velocity_adjoint(s1, par, lam)
+    dx = row[0] - s[0]
+    dy = row[1] - s[1]
+    r2 = dx * dx + dy * dy
+    dpx = 0.0
+    dpy = 0.0
+    if r2 > eps2 and row[2] != 0.0:
+        c = 2.0 * row[2] / (r2 * r2)
+        g = _fsign(dx) * gu0 + _fsign(dy) * gu1
+        dpx = c * dx * g
+        dpy = c * dy * g
+    return lam[0] + dt * dpx, lam[1] + dt * dpy, gu0, gu1
+
+
+@njit(cache=True, inline="always")
+def point_insertion(s, s1, row, nominal, par, lam):
+    """d = ρᵀ(f_row − f_nominal) at s (paper Eq. 8): the accelerations' difference against
+    the adjoint of the pre-clip velocity (s₁ the nominal's next state, λ = ∂J/∂s₁)."""
+    eps2 = par[P_EPS] ** 2
+    gu0, gu1 = _velocity_adjoint(s1, par, lam)
+    bx, by = _accel(s[0], s[1], nominal, eps2)
+    mx, my = _accel(s[0], s[1], row, eps2)
+    return gu0 * (mx - bx) + gu1 * (my - by)
 
 
 @njit(cache=True, inline="always")
@@ -40,11 +104,11 @@ def point_noise(s, par, z):
 @njit(cache=True, inline="always")
 def point_jacobian(s, row, par):
     """∂step/∂s: the sign terms have zero derivative, 1/r² and the integrator do not; a
-    clipped speed has zero derivative (the exact adjoint of :mod:`cyberfree.kernels`)."""
+    clipped speed has zero derivative (the matrix :func:`point_adjoint` multiplies by)."""
     dt = par[P_DT]
     vmax = par[P_VMAX]
     eps2 = par[P_EPS] ** 2
-    _, _, vx, vy = _lane_step(s[0], s[1], s[2], s[3], row[0], row[1], row[2], dt, vmax, eps2)
+    _, _, vx, vy = point_step(s, row, par)
     dx = row[0] - s[0]
     dy = row[1] - s[1]
     r2 = dx * dx + dy * dy
@@ -72,8 +136,9 @@ class PointCell(CellModel):
     step = point_step
     noise = point_noise
     jacobian = point_jacobian
+    adjoint = point_adjoint
+    insertion = point_insertion
     continuous_actuation = True
-    exact_insertion_gradient = True
     modes_are_sources = True
     paper_designs = True
 

@@ -13,18 +13,16 @@ from cyberfree.vmath import sqrt
 
 @njit(cache=True, inline="always")
 def crawl_step(s, row, par):
-    """par = (dt, speed, σ, x1, y1, x2, y2, ...); row j = 1: crawl toward source j,
-    at most onto it."""
+    """par = (dt, speed, σ, x1, y1, x2, y2, ...); row j = 1: crawl toward source j (one
+    actuator on at a time), at most onto it."""
     (x, y), k = s, par[0] * par[1]
-    nx, ny = x, y
-    for j in range(len(row)):
-        dx, dy = par[3 + 2 * j] - x, par[4 + 2 * j] - y
-        r = sqrt(dx * dx + dy * dy)
-        on = row[j] != 0.0 and r > 0.0
-        f = min(k, r) / r if on else 0.0  # a select, not a branch: the loop vectorises
-        nx += f * dx
-        ny += f * dy
-    return nx, ny
+    tx = ty = on = 0.0
+    for j in range(len(row)):  # the switched-on source's position, by sums, not branches
+        tx, ty, on = tx + row[j] * par[3 + 2 * j], ty + row[j] * par[4 + 2 * j], on + row[j]
+    dx, dy = tx - x, ty - y
+    r = sqrt(dx * dx + dy * dy)
+    f = min(k, r) / r if on != 0.0 and r > 0.0 else 0.0  # a select: the loop vectorises
+    return x + f * dx, y + f * dy
 
 
 @njit(cache=True, inline="always")
@@ -37,14 +35,15 @@ def crawl_noise(s, par, z):
 def crawl_jacobian(s, row, par):
     """∂step/∂s: a step of length k = dt·speed along d/r has ∂/∂s = −(k/r)·I + (k/r³)·d dᵀ;
     a step that lands on the source has ∂/∂s = −I."""
-    k, j00, j01, j11 = par[0] * par[1], 1.0, 0.0, 1.0
+    k, tx, ty, on = par[0] * par[1], 0.0, 0.0, 0.0
     for j in range(len(row)):
-        dx, dy = par[3 + 2 * j] - s[0], par[4 + 2 * j] - s[1]
-        r = sqrt(dx * dx + dy * dy)
-        if row[j] != 0.0 and r > 0.0:
-            a, b = (k / r, k / r**3) if r > k else (1.0, 0.0)
-            j00, j01, j11 = j00 + b * dx * dx - a, j01 + b * dx * dy, j11 + b * dy * dy - a
-    return (j00, j01), (j01, j11)
+        tx, ty, on = tx + row[j] * par[3 + 2 * j], ty + row[j] * par[4 + 2 * j], on + row[j]
+    dx, dy = tx - s[0], ty - s[1]
+    r = sqrt(dx * dx + dy * dy)
+    if on == 0.0 or r == 0.0:
+        return (1.0, 0.0), (0.0, 1.0)
+    a, b = (k / r, k / r**3) if r > k else (1.0, 0.0)
+    return (1.0 + b * dx * dx - a, b * dx * dy), (b * dx * dy, 1.0 + b * dy * dy - a)
 
 
 class CrawlParams(ModelParams):

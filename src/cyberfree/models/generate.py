@@ -26,22 +26,20 @@ from functools import cache
 from pathlib import Path
 from types import ModuleType
 
+from ..lanes import PAIRS_PER_STEP
 from .base import CellModel, ModelError
 
 __all__ = ["MAX_DRAWS", "kernels_for", "pair_stride", "source_text"]
 
 #: most normal draws a model's noise may read per step
 MAX_DRAWS = 8
-#: normal pairs reserved per (trajectory, step) before a model's third and later draws:
-#: pair 0 (the first two draws), then the receptor noise of up to 32 sources
-_PAIRS_PER_STEP = 17
 _BOUND: dict[str, tuple] = {}
 
 
 def pair_stride(n_noise: int) -> int:
     """Normal pairs per (trajectory, step): the model's first two draws take pair 0 (the
     point cell's diffusion pair), the receptor noises pairs 1..16, further draws follow."""
-    return _PAIRS_PER_STEP + max(0, (n_noise + 1) // 2 - 1)
+    return PAIRS_PER_STEP + max(0, (n_noise + 1) // 2 - 1)
 
 
 def _binding(key: str) -> tuple:
@@ -152,7 +150,7 @@ def _draw_lines(t: _Text, indent: int, nz: int, ctr0: str) -> None:
     """A lane's ``nz`` normal draws of a step into ``Z``: pair 0 at counter ``ctr0``, the
     third and later draws past the receptor noises' pairs."""
     for p in range((nz + 1) // 2):
-        ctr = ctr0 if p == 0 else f"{ctr0} + np.uint64({_PAIRS_PER_STEP + p - 1})"
+        ctr = ctr0 if p == 0 else f"{ctr0} + np.uint64({PAIRS_PER_STEP + p - 1})"
         a, b = 2 * p, 2 * p + 1
         if b < nz:
             t(indent, f"Z[{a}, lane], Z[{b}, lane] = normal_pair(keys[lane], {ctr})")

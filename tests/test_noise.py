@@ -6,8 +6,8 @@ import pytest
 from scipy import stats
 
 import cyberfree as cf
-from cyberfree.noise import noise_of, with_noise
 from cyberfree.lanes import normals
+from cyberfree.noise import noise_of, with_noise
 from cyberfree.scenario import ScenarioError
 from cyberfree.simulate import rollout_with
 

@@ -1,11 +1,13 @@
 """The kernel generator (docs/models.md §2): compiled lockstep loops written for one cell model.
 
 A model gives scalar functions over tuples (its ``step``, and optionally ``noise``,
-``reading`` and ``jacobian``); this module writes, for the model's state dimension d, mode
-row width k and draw count, the source text of every call shape the package runs — one
-rollout per policy kind (raster, region, MPC over held modes) and world (quiet, noisy),
-the mode insertion gradient's adjoint and the region codes of states — binds the model's
-functions into it, and compiles it with numba. The state of a block lives as d arrays of
+``reading``, ``jacobian`` and an exact ``adjoint`` with its ``insertion``); this module
+writes, for the model's state dimension d, mode row width k and draw count, the source text
+of every call shape the package runs — one rollout per policy kind (raster, region, Mealy
+table, MPC over held modes, SAC-style MPC) and world (quiet, noisy), the mode insertion
+gradient, the sweep's table scoring, the region codes of states and one step of N lanes —
+binds the model's functions into it, and compiles it with numba. Every cell runs through
+it, the paper's included. The state of a block lives as d arrays of
 ``BLOCK`` lanes (structure of arrays) and every per-coordinate statement is unrolled in the
 text, so the lane loops hold no calls and no branches: LLVM vectorises them.
 
@@ -181,7 +183,8 @@ _LOOKUP = {"raster": "raster.shape[0], raster.shape[1], raster",
 
 def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: str,
              noisy: bool, has_noise: bool, has_reading: bool) -> None:
-    """One rollout: policy ``raster`` | ``region`` | ``mpc``, quiet or noisy world."""
+    """One rollout: policy ``raster`` | ``region`` | ``memory`` | ``mpc`` | ``mig``, quiet or
+    noisy world."""
     name = f"rollout_{policy}_{'noisy' if noisy else 'quiet'}"
     st = [f"S[{q}, lane]" for q in range(d)]
     s_lane = _tuple(st)

@@ -221,8 +221,8 @@ def rollout_with(
         scn.horizon_steps, scn.dt, scn.dynamics.eps ** 2, par, plan.raster, plan.rbox,
         plan.sens, plan.table, np.ascontiguousarray(scn.source_xy), plan.osens, oinside, acts,
         physical_actuators(scn, acts, noise.fail), plan.cands, hold_arr, scn.goal_state,
-        scn.Q, scn.P1, hbox, hist, traj, traj_act, np.zeros((0, 1), np.int64), plan.mnext,
-        plan.n_memory, mems, plan.nominal)
+        scn.Q, scn.P1, hbox, hist, traj, traj_act, plan.mnext, plan.n_memory, mems,
+        plan.nominal)
     return RolloutResult(
         cost=cost, final=final, steps_taken=taken,
         histogram=hist.sum(axis=0) if histogram is not None else None,

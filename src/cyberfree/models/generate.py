@@ -190,14 +190,14 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     s_lane = _tuple(st)
     args = ("starts, nidx, skey, sensor, draws, stride, steps, goalmode, delta2, penalty, "
             "nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside, rows, "
-            "prows, cands, hold, goal, Q, P1, diag, hbox, hist, traj, traj_act, codes, cost, "
+            "prows, cands, hold, goal, Q, P1, diag, hbox, hist, traj, traj_act, cost, "
             "final, taken, mnext, nmem, mems, nominal, lact, lrow")
     scratch = ("S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, mem, "
                "cell, s0, dscr")
     t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
       f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2, penalty,",
       "        nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside,",
-      "        rows, prows, cands, hold, goal, Q, P1, hbox, hist, traj, traj_act, codes, mnext,",
+      "        rows, prows, cands, hold, goal, Q, P1, hbox, hist, traj, traj_act, mnext,",
       "        nmem, mems, nominal):",
       f'    """{policy} policy in the {"noisy" if noisy else "quiet"} world (see '
       ':func:`cyberfree.simulate.rollout`): blocks of lanes over fixed chunks."""',
@@ -224,7 +224,6 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "    per_traj = oinside.shape[0] > 0",
       "    do_hist = hist.shape[0] > 0",
       "    do_traj = traj.shape[0] > 0",
-      "    do_codes = codes.shape[0] > 0",
       f"    reads = {'True' if policy in ('region', 'memory') else 'per_traj'}",
       "    do_mems = mems.shape[0] > 0",
       "    nxm1 = raster.shape[0] - 1.0",
@@ -274,11 +273,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     lookup = policy in ("raster", "region")  # a lookup index per lane: cell or code
     index = "cell" if policy == "raster" else "cb"
     if policy == "region":
-        t(4, "block_codes(ld, sens, cb)",
-          "if do_codes:",
-          "    for lane in range(m):",
-          "        if live[lane]:",
-          "            codes[i0 + lane, k] = cb[lane]")
+        t(4, "block_codes(ld, sens, cb)")
     elif policy == "memory":  # (code, memory state) -> mode, and the next memory state
         t(4, "block_codes(ld, sens, cb)",
           "if do_mems:",
@@ -288,11 +283,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
           "for lane in range(BLOCK):",
           "    j = np.uint32(cb[lane] * nmem + mem[lane])",
           "    acc[lane] = table[j]",
-          "    mem[lane] = mnext[j]",
-          "if do_codes:",
-          "    for lane in range(m):",
-          "        if live[lane]:",
-          "            codes[i0 + lane, k] = cb[lane]")
+          "    mem[lane] = mnext[j]")
     elif policy == "raster":  # int32 cells: a vector convert
         t(4, "for lane in range(BLOCK):",
           "    fx = min(max((S[0, lane] - rbox[0]) * rbox[2], 0.0), nxm1)",
@@ -341,15 +332,6 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "        if live[lane]:",
       "            bin_position(hist, c, S[0, lane], S[1, lane], hbox)")
     # finish
-    t(3, "if do_codes:  # the code at the final state, read as the step after the last would",
-      "    ctr = np.uint64(steps * stride)")
-    _read_all(t, 4, has_reading, st, nsrc)
-    if noisy:
-        t(4, "if sensor > 0.0:",
-          "    block_receptor_noise(ld, nsrc, keys, ctr, sensor)")
-    t(4, "block_codes(ld, sens, cb)",
-      "for lane in range(m):",
-      "    codes[i0 + lane, steps] = cb[lane]")
     ef = [f"(S[{q}, lane] - g{q})" for q in range(d)]
     t(3, "for lane in range(m):",
       "    i = i0 + lane",

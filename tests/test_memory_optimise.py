@@ -56,9 +56,7 @@ def test_batch_scorer_is_the_rollout_and_evaluate(cell, world, sensors, bits):
     n, seed = 40, 7
     starts = cf.initial_conditions(scn, n, seed)
     gx, gy = scn.montecarlo.kl_grid
-    (x0, x1), (y0, y1) = scn.bounds
-    hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
-    runs = _table_arrays(scn, tuple(comps), codes, vectors, starts, hbox, bits)
+    runs = _table_arrays(scn, tuple(comps), codes, vectors, starts, bits)
     for vec, h, cost, final, hist in zip(vectors, *runs, strict=True):
         policy = MemoryPolicy(comps, mealy_table(codes, vec, bits), bits)
         res = cf.rollout(scn, policy, starts, histogram=(gx, gy))

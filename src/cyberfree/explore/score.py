@@ -43,7 +43,7 @@ from .space import DesignSpace
 
 __all__ = ["SweepInputs", "ScoredTable", "project_sensor_set", "score_vectors",
            "score_chunk", "rescore_chunk", "entropy_from_counts", "table_scorer",
-           "optimise_sensor_set", "TABLE_MODES", "MEMORY_EXACT_LIMIT"]
+           "optimise_sensor_set", "TableRun", "TABLE_MODES", "MEMORY_EXACT_LIMIT"]
 
 #: how a sweep fills a design's table: Algorithm 2's projection, or the table optimiser
 TABLE_MODES = ("projected", "optimised")
@@ -176,94 +176,119 @@ def score_vectors(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.
 def _table_scores(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
                   vectors: Sequence[np.ndarray], starts: np.ndarray | None, memory_bits: int,
                   *, full: bool) -> dict[str, np.ndarray]:
-    """Per table: entropy, KL to the inputs' ideal and mean cost (``full``: also the cost's
+    """Per table: entropy, KL to the inputs' ideal and mean cost (with ``full`` also the
     standard error and the mean final distance), each computed over all tables at once."""
-    scn = inputs.scenario
     starts = inputs.starts if starts is None else starts
-    gx, gy = scn.montecarlo.kl_grid
-    (x0, x1), (y0, y1) = scn.bounds
-    hbox = np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)])
-    h, cost, final, hist = _table_arrays(scn, tuple(sensors), codes, vectors, starts, hbox,
-                                         memory_bits)
-    out = {"entropy": np.array(h, dtype=float),
-           "kl": kl_divergences(inputs.ideal.histogram, hist, scn.montecarlo.kl_alpha),
-           "cost": cost.mean(axis=1)}
-    if full:
-        n = len(starts)
-        goal = scn.goal_state[:2]
-        out["cost_se"] = cost.std(axis=1, ddof=1) / np.sqrt(n) if n > 1 else \
-            np.zeros(len(cost))
-        out["final_distance"] = np.hypot(final[:, :, 0] - goal[0],
-                                         final[:, :, 1] - goal[1]).mean(axis=1)
-    return out
+    run = TableRun(inputs.scenario, tuple(sensors), codes, starts, memory_bits)
+    return run.scores(vectors, inputs.ideal, full=full)
+
+
+class TableRun:
+    """One sensor set's table-scoring call with everything but the tables fixed: the cell
+    model's generated loop, its world, the region index and the starts, set up once for
+    the many batches a table optimiser scores (docs/explore.md §10)."""
+
+    def __init__(self, scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarray,
+                 starts: np.ndarray, memory_bits: int = 0):
+        from ..code_index import pair_slots, region_index
+        from ..noise import noise_of, physical_actuators
+        from ..simulate import model_kernels, model_noise
+
+        self.scn, self.k, self.memory_bits = scn, len(sensors), memory_bits
+        self.n_nodes = len(codes)
+        gx, gy = scn.montecarlo.kl_grid
+        (x0, x1), (y0, y1) = scn.bounds
+        noise = noise_of(scn)
+        par, npar, stride = model_noise(scn)
+        acts = mode_actuators(scn)
+        gk = model_kernels(scn, acts.shape[1])
+        noisy = npar[0] > 0.0 or npar[1] != 0.0
+        if memory_bits:
+            self._fn = gk.score_memory_noisy if noisy else gk.score_memory_quiet
+        else:
+            self._fn = gk.score_tables_noisy if noisy else gk.score_tables_quiet
+        self._head = (np.ascontiguousarray(starts), np.arange(len(starts), dtype=np.int64),
+                      np.uint64(noise.seed), float(npar[0]), bool(npar[1]), stride, scn.steps,
+                      scn.dt, scn.dynamics.eps ** 2, par, sensor_pairs(sensors))
+        self._index = region_index(codes, self.k)
+        self._tail = (np.ascontiguousarray(scn.source_xy),
+                      physical_actuators(scn, acts, noise.fail),
+                      np.ascontiguousarray(scn.goal_state), np.ascontiguousarray(scn.Q),
+                      np.ascontiguousarray(scn.P1),
+                      np.array([x0, y0, gx / (x1 - x0), gy / (y1 - y0)]), gx, gy)
+        self._slots = pair_slots(self.n_nodes << memory_bits)
+
+    def __call__(self, vectors: Sequence[np.ndarray]):
+        """Per table (T of them) its costs (T, n), final states, histogram and transition
+        keys and counts; with the noise of the scenario's world, trajectory i drawing its
+        noise as start i, as :func:`cyberfree.metrics.evaluate` draws it. Mealy tables run
+        in the loop with memory, their transitions over (region, memory) nodes."""
+        bits, n_nodes = self.memory_bits, self.n_nodes
+        nmem = 1 << bits
+        # the last node: codes off D, σ0 (and, with memory, the state kept)
+        modes = np.zeros((len(vectors), (n_nodes + 1) * nmem), np.int64)
+        if bits:
+            mnext = np.tile(np.arange(nmem, dtype=np.int64), (len(vectors), n_nodes + 1))
+            for t, vec in enumerate(vectors):
+                modes[t, :n_nodes * nmem], mnext[t, :n_nodes * nmem] = split(vec, bits)
+            table_args: tuple = (modes, mnext, nmem, bits)
+        else:
+            for t, vec in enumerate(vectors):
+                modes[t, :n_nodes] = vec
+            table_args = (modes,)
+        while True:  # more distinct transitions than slots (rare): again with 4× as many
+            cost, final, hist, pair_keys, pair_counts, full = self._fn(
+                *self._head, *table_args, *self._index, self._slots, *self._tail)
+            if not full.any():
+                return cost, final, hist, pair_keys, pair_counts
+            self._slots *= 4
+
+    def entropies(self, pair_keys: np.ndarray, pair_counts: np.ndarray) -> list[float]:
+        """Graph entropy (nats) of each table's transitions."""
+        return [_entropy(self.k, pair_keys[t], pair_counts[t]) for t in range(len(pair_keys))]
+
+    def scores(self, vectors: Sequence[np.ndarray], ideal: Reference, *, full: bool,
+               entropy: bool = True) -> dict[str, np.ndarray]:
+        """Per table: entropy (NaN without ``entropy``), KL to ``ideal`` and mean cost; with
+        ``full`` also the cost's standard error and the mean final distance."""
+        cost, final, hist, pair_keys, pair_counts = self(vectors)
+        mc = self.scn.montecarlo
+        out = {"entropy": np.array(self.entropies(pair_keys, pair_counts) if entropy else
+                                   np.full(len(vectors), np.nan), dtype=float),
+               "kl": kl_divergences(ideal.histogram, hist, mc.kl_alpha),
+               "cost": cost.mean(axis=1)}
+        if full:
+            n = cost.shape[1]
+            goal = self.scn.goal_state[:2]
+            out["cost_se"] = cost.std(axis=1, ddof=1) / np.sqrt(n) if n > 1 else \
+                np.zeros(len(cost))
+            out["final_distance"] = np.hypot(final[:, :, 0] - goal[0],
+                                             final[:, :, 1] - goal[1]).mean(axis=1)
+        return out
 
 
 def _table_arrays(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarray,
-                  vectors: Sequence[np.ndarray], starts: np.ndarray, hbox: np.ndarray,
-                  memory_bits: int = 0
+                  vectors: Sequence[np.ndarray], starts: np.ndarray, memory_bits: int = 0
                   ) -> tuple[list[float], np.ndarray, np.ndarray, np.ndarray]:
-    """Every table of a sensor set in one call of the cell model's generated scoring loop:
-    per table its graph entropy (nats), costs (n,), final states and histogram,
-    with the noise of the scenario's world; trajectory i draws its noise as start i, as
-    :func:`cyberfree.metrics.evaluate` draws it. Mealy tables (``memory_bits`` > 0) run in
-    the loop with memory, their transitions over (region, memory) nodes."""
-    from ..code_index import pair_slots, region_index
-    from ..noise import noise_of, physical_actuators
-    from ..simulate import model_kernels, model_noise
-
-    k = len(sensors)
-    n_nodes = len(codes)
-    nmem = 1 << memory_bits
-    # the last node: codes off D, σ0 (and, with memory, the state kept)
-    modes = np.zeros((len(vectors), (n_nodes + 1) * nmem), np.int64)
-    mnext = np.tile(np.arange(nmem, dtype=np.int64), (len(vectors), n_nodes + 1))
-    for t, vec in enumerate(vectors):
-        if memory_bits:
-            modes[t, :n_nodes * nmem], mnext[t, :n_nodes * nmem] = split(vec, memory_bits)
-        else:
-            modes[t, :n_nodes] = vec
-    direct, node_keys, node_vals, node_shift = region_index(codes, k)
-    gx, gy = scn.montecarlo.kl_grid
-    noise = noise_of(scn)
-    par, npar, stride = model_noise(scn)
-    acts = mode_actuators(scn)
-    prows = physical_actuators(scn, acts, noise.fail)
-    gk = model_kernels(scn, acts.shape[1])
-    noisy = npar[0] > 0.0 or npar[1] != 0.0
-    if memory_bits:
-        fn = gk.score_memory_noisy if noisy else gk.score_memory_quiet
-        table_args: tuple = (modes, mnext, nmem, memory_bits)
-    else:
-        fn = gk.score_tables_noisy if noisy else gk.score_tables_quiet
-        table_args = (modes,)
-    nidx = np.arange(len(starts), dtype=np.int64)
-    slots = pair_slots(n_nodes * nmem)
-    while True:  # more distinct transitions than slots (rare): again with four times as many
-        cost, final, hist, pair_keys, pair_counts, full = fn(
-            np.ascontiguousarray(starts), nidx, np.uint64(noise.seed), float(npar[0]),
-            bool(npar[1]), stride, scn.steps, scn.dt, scn.dynamics.eps ** 2, par,
-            sensor_pairs(sensors), *table_args, direct, node_keys, node_vals, node_shift, slots,
-            np.ascontiguousarray(scn.source_xy), prows, np.ascontiguousarray(scn.goal_state),
-            np.ascontiguousarray(scn.Q), np.ascontiguousarray(scn.P1), hbox, gx, gy)
-        if not full.any():
-            break
-        slots *= 4
-    return [_entropy(k, pair_keys[t], pair_counts[t]) for t in range(len(vectors))], \
-        cost, final, hist
+    """Every table of a sensor set in one call of the cell model's generated scoring loop
+    (:class:`TableRun`): per table its graph entropy (nats), costs (n,), final states and
+    histogram."""
+    run = TableRun(scn, sensors, codes, starts, memory_bits)
+    cost, final, hist, pair_keys, pair_counts = run(vectors)
+    return run.entropies(pair_keys, pair_counts), cost, final, hist
 
 
 def table_scorer(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
-                 starts: np.ndarray, ideal: Reference, memory_bits: int = 0):
+                 starts: np.ndarray, ideal: Reference, memory_bits: int = 0, *,
+                 entropy: bool = True):
     """The table optimiser's scorer: (T, R) mode vectors (or (T, R·2^b) Mealy vectors with
-    ``memory_bits`` b) → cost, KL to ``ideal``, entropy over ``starts``, by
-    :func:`score_vectors` (the sweep's own kernels)."""
-    from dataclasses import replace
-
-    with_ideal = replace(inputs, ideal=ideal)
+    ``memory_bits`` b) → cost, KL to ``ideal``, entropy over ``starts``, by the sweep's own
+    kernels (:class:`TableRun`, set up once). Without ``entropy`` the entropies are NaN:
+    a sweep's optimiser judges on cost and KL alone and scores its result again."""
+    run = TableRun(inputs.scenario, tuple(sensors), codes, starts, memory_bits)
 
     def score(vectors: np.ndarray) -> TableScores:
-        s = _table_scores(with_ideal, sensors, codes, list(vectors), starts, memory_bits,
-                          full=False)
+        s = run.scores(list(vectors), ideal, full=False, entropy=entropy)
         return TableScores(s["cost"], s["kl"], s["entropy"])
 
     return score
@@ -294,7 +319,7 @@ def optimise_sensor_set(inputs: SweepInputs, s_mask: int, sensors: Sequence[Comp
     if ideal is None:
         raise ValueError("optimised tables need inputs.optimise_ideal")
     memo = TableMemo(table_scorer(inputs, sensors, codes, inputs.optimise_starts, ideal,
-                                  memory_bits))
+                                  memory_bits, entropy=False))
     out: list[np.ndarray] = []
     opt_scores: list[tuple[float, float]] = []
     index: dict[bytes, int] = {}

@@ -540,7 +540,7 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
     start, the transitions those of (region, memory) nodes (:func:`cyberfree.metrics.fsm_nodes`)."""
     world = "noisy" if noisy else "quiet"
     name = f"score_{'memory' if memory else 'tables'}_{world}"
-    block = f"_score_memory_block_{world}" if memory else "_score_block"
+    block = f"_score_{'memory_' if memory else ''}block_{world}"
     mtab = ", mnext, nmem" if memory else ""  # a Mealy table's next states and their count
     mrow = ", mnext[tb], nmem" if memory else ""
     st = [f"S[{q}, lane]" for q in range(d)]

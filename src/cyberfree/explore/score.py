@@ -248,14 +248,15 @@ class TableRun:
         return [_entropy(self.k, pair_keys[t], pair_counts[t]) for t in range(len(pair_keys))]
 
     def scores(self, vectors: Sequence[np.ndarray], ideal: Reference, *, full: bool,
-               entropy: bool = True) -> dict[str, np.ndarray]:
-        """Per table: entropy (NaN without ``entropy``), KL to ``ideal`` and mean cost; with
-        ``full`` also the cost's standard error and the mean final distance."""
+               entropy: bool = True, kl: bool = True) -> dict[str, np.ndarray]:
+        """Per table: entropy and KL to ``ideal`` (each NaN when not asked for) and mean
+        cost; with ``full`` also the cost's standard error and the mean final distance."""
         cost, final, hist, pair_keys, pair_counts = self(vectors)
         mc = self.scn.montecarlo
-        out = {"entropy": np.array(self.entropies(pair_keys, pair_counts) if entropy else
-                                   np.full(len(vectors), np.nan), dtype=float),
-               "kl": kl_divergences(ideal.histogram, hist, mc.kl_alpha),
+        nan = np.full(len(vectors), np.nan)
+        out = {"entropy": np.array(self.entropies(pair_keys, pair_counts), dtype=float)
+               if entropy else nan,
+               "kl": kl_divergences(ideal.histogram, hist, mc.kl_alpha) if kl else nan,
                "cost": cost.mean(axis=1)}
         if full:
             n = cost.shape[1]
@@ -280,15 +281,15 @@ def _table_arrays(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndar
 
 def table_scorer(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
                  starts: np.ndarray, ideal: Reference, memory_bits: int = 0, *,
-                 entropy: bool = True):
+                 entropy: bool = True, kl: bool = True):
     """The table optimiser's scorer: (T, R) mode vectors (or (T, R·2^b) Mealy vectors with
     ``memory_bits`` b) → cost, KL to ``ideal``, entropy over ``starts``, by the sweep's own
-    kernels (:class:`TableRun`, set up once). Without ``entropy`` the entropies are NaN:
-    a sweep's optimiser judges on cost and KL alone and scores its result again."""
+    kernels (:class:`TableRun`, set up once). Without ``entropy`` (``kl``) the entropies
+    (KLs) are NaN: a sweep's optimiser reads only what its objective needs."""
     run = TableRun(inputs.scenario, tuple(sensors), codes, starts, memory_bits)
 
     def score(vectors: np.ndarray) -> TableScores:
-        s = run.scores(list(vectors), ideal, full=False, entropy=entropy)
+        s = run.scores(list(vectors), ideal, full=False, entropy=entropy, kl=kl)
         return TableScores(s["cost"], s["kl"], s["entropy"])
 
     return score
@@ -318,8 +319,10 @@ def optimise_sensor_set(inputs: SweepInputs, s_mask: int, sensors: Sequence[Comp
     ideal = inputs.optimise_ideal
     if ideal is None:
         raise ValueError("optimised tables need inputs.optimise_ideal")
+    # the objective J alone needs no KL while searching: the results' KLs come after
+    need_kl = inputs.objective.kind != "cost"
     memo = TableMemo(table_scorer(inputs, sensors, codes, inputs.optimise_starts, ideal,
-                                  memory_bits, entropy=False))
+                                  memory_bits, entropy=False, kl=need_kl))
     out: list[np.ndarray] = []
     opt_scores: list[tuple[float, float]] = []
     index: dict[bytes, int] = {}
@@ -342,6 +345,10 @@ def optimise_sensor_set(inputs: SweepInputs, s_mask: int, sensors: Sequence[Comp
             out.append(res.vector)
             opt_scores.append((res.cost, res.kl))
         new_which[a_mask] = index[key]
+    if not need_kl and out:
+        kls = table_scorer(inputs, sensors, codes, inputs.optimise_starts, ideal, memory_bits,
+                           entropy=False)(np.stack(out)).kl
+        opt_scores = [(c, float(k)) for (c, _), k in zip(opt_scores, kls, strict=True)]
     return out, new_which, opt_scores
 
 

@@ -4,6 +4,8 @@ scheduler with workers started here (a cluster in miniature).
     python benchmarks/bench_explore.py                   # the paper: 64,449 designs
     python benchmarks/bench_explore.py --workers 2 --no-cluster
     python benchmarks/bench_explore.py --sensors 1/2,1/3,1/4,1/5,1/6   # a smaller space
+    python benchmarks/bench_explore.py --workers 2 --no-cluster \
+        --explore-args "--tables optimised --n-optimise 50 --restarts 0 --exact-limit 1024"
 
 Each run starts from an empty store (kernels warm in the on-disk cache: one short sweep
 runs first) and is checked against the first: every run must give the same store.
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import sqlite3
 import subprocess
 import sys
@@ -62,8 +65,11 @@ def main() -> None:
     ap.add_argument("--sensors", default=None)
     ap.add_argument("--actuators", default=None)
     ap.add_argument("--scenario", default="paper")
+    ap.add_argument("--explore-args", default="",
+                    help="more options for every timed explore, e.g. optimised tables' "
+                         "\"--tables optimised --n-optimise 50\"")
     args = ap.parse_args()
-    base = ["--scenario", args.scenario]
+    base = ["--scenario", args.scenario, *shlex.split(args.explore_args)]
     for flag in ("sensors", "actuators"):
         if getattr(args, flag):
             base += [f"--{flag}", getattr(args, flag)]

@@ -14,7 +14,13 @@ from stores import design_rows, write_inputs
 
 from cyberfree import paper_scenario
 from cyberfree.cli import main
-from cyberfree.explore.score import SweepInputs, project_sensor_set, table_scorer
+from cyberfree.explore.score import (
+    SweepInputs,
+    design_seed,
+    optimise_sensor_set,
+    project_sensor_set,
+    table_scorer,
+)
 from cyberfree.explore.space import design_space
 from cyberfree.metrics import ideal_reference
 from cyberfree.stages.sensors import default_reference
@@ -179,6 +185,32 @@ def test_bad_input_is_one_line_and_exit_2(files, tmp_path, args, word):
     lines = res.output.strip().splitlines()
     assert len(lines) == 1 and word in lines[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_sweep_search_without_kl_finds_the_tables_a_full_scorer_finds(tiny):
+    """A sweep optimising J alone scores no KL while it searches; its tables, and the
+    optimisation-start (J, KL) it stores, are those of a search whose scorer computes all."""
+    from dataclasses import replace
+
+    space = design_space(tiny, sensors="1/2,1/5", actuators="1,2,4")
+    opt_ideal = ideal_reference(tiny, "mpc", n=tiny.montecarlo.optimise_starts,
+                                seed=tiny.seeds.optimise_seed)
+    inputs = replace(SweepInputs(tiny, space, default_reference(paper_scenario()),
+                                 ideal_reference(tiny, "mpc"), tiny.montecarlo.n_eval,
+                                 tiny.seeds.eval), tables="optimised", optimise_ideal=opt_ideal,
+                     restarts=1, exact_limit=8)  # the 2- and 4-mode subsets search locally
+    s_mask = 3
+    sensors = space.sensors_of(s_mask)
+    codes, vectors, which = project_sensor_set(inputs, sensors)
+    found, where, scores = optimise_sensor_set(inputs, s_mask, sensors, codes, vectors, which)
+    full = table_scorer(inputs, sensors, codes, inputs.optimise_starts, opt_ideal)
+    n_act = len(space.actuators)
+    for a_mask, t in which.items():
+        res = optimise_table(full, [space.modes_of(a_mask)] * len(codes), vectors[t],
+                             table_objective("cost"),
+                             seed=design_seed(0, s_mask << n_act | a_mask), restarts=1, limit=8)
+        np.testing.assert_array_equal(found[where[a_mask]], res.vector)
+        assert scores[where[a_mask]] == (res.cost, res.kl) and np.isfinite(res.kl)
 
 
 def test_explore_optimised_compare_and_refused_resume(files, tiny, tmp_path):

@@ -99,10 +99,10 @@ def main() -> None:
               f"{run['seconds']:>8.0f} {a['mean_J']:>8.2f} {a['relative_mean']:>+12.2%} "
               f"{a['relative_median']:>+7.2%} {a['relative_min']:>+7.2%} "
               f"{a['relative_max']:>+7.2%} {a['same_J']:>6}")
-        run["rows"] = {str(k): v for k, v in run["rows"].items()}
     out = HERE / f"inner_loop_{scn.name}.json"
-    out.write_text(json.dumps({"scenario": scn.name, "sample": masks, "loops": runs},
-                              indent=1) + "\n")
+    summary = [{k: v for k, v in run.items() if k != "rows"} for run in runs]
+    out.write_text(json.dumps({"scenario": scn.name, "sample": masks, "designs": len(ref["rows"]),
+                               "loops": summary}, indent=1) + "\n")
     print(f"wrote {out}")
 
 

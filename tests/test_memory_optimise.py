@@ -13,7 +13,7 @@ from click.testing import CliRunner
 import cyberfree as cf
 from cyberfree import paper_scenario
 from cyberfree.cli import main
-from cyberfree.explore.score import _table_arrays
+from cyberfree.explore.score import TableRun
 from cyberfree.explore.tables import optimise_design
 from cyberfree.metrics import evaluate
 from cyberfree.noise import with_noise
@@ -56,7 +56,9 @@ def test_batch_scorer_is_the_rollout_and_evaluate(cell, world, sensors, bits):
     n, seed = 40, 7
     starts = cf.initial_conditions(scn, n, seed)
     gx, gy = scn.montecarlo.kl_grid
-    runs = _table_arrays(scn, tuple(comps), codes, vectors, starts, bits)
+    run = TableRun(scn, tuple(comps), codes, starts, bits)
+    costs, finals, hists, pair_keys, pair_counts = run(vectors)
+    runs = run.entropies(pair_keys, pair_counts), costs, finals, hists
     for vec, h, cost, final, hist in zip(vectors, *runs, strict=True):
         policy = MemoryPolicy(comps, mealy_table(codes, vec, bits), bits)
         res = cf.rollout(scn, policy, starts, histogram=(gx, gy))

@@ -268,17 +268,6 @@ class TableRun:
         return out
 
 
-def _table_arrays(scn: Scenario, sensors: tuple[Comparator, ...], codes: np.ndarray,
-                  vectors: Sequence[np.ndarray], starts: np.ndarray, memory_bits: int = 0
-                  ) -> tuple[list[float], np.ndarray, np.ndarray, np.ndarray]:
-    """Every table of a sensor set in one call of the cell model's generated scoring loop
-    (:class:`TableRun`): per table its graph entropy (nats), costs (n,), final states and
-    histogram."""
-    run = TableRun(scn, sensors, codes, starts, memory_bits)
-    cost, final, hist, pair_keys, pair_counts = run(vectors)
-    return run.entropies(pair_keys, pair_counts), cost, final, hist
-
-
 def table_scorer(inputs: SweepInputs, sensors: Sequence[Comparator], codes: np.ndarray,
                  starts: np.ndarray, ideal: Reference, memory_bits: int = 0, *,
                  entropy: bool = True, kl: bool = True):

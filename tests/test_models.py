@@ -205,6 +205,21 @@ def test_kernels_are_generated_once_per_model_and_shape():
     assert "model_step(" in Path(janus.__file__).read_text()
 
 
+def test_a_parallel_loop_passes_its_index_to_a_block_function_as_int64():
+    """Inside a parallel loop numba types the loop index as an unsigned integer, outside as
+    a signed one: passed bare to a block function it compiles that function twice."""
+    import re
+
+    text = Path(kernels_for(models.PointCell, 4, 3, 6, 4).__file__).read_text()
+    loops = re.findall(r"for (\w+) in prange\(", text)
+    assert set(loops) >= {"c", "tb"}
+    for v in set(loops):
+        calls = re.findall(r"(?<!def )\b_\w*block\w*\((?:[^()]|\([^()]*\))*\)", text)
+        bare = [c for c in calls if re.search(rf"(?<![\w\[(]){v}\b(?![\]\w])", c)]
+        assert not bare, bare[0][:80]
+    assert "np.int64(c)" in text and "np.int64(tb)" in text
+
+
 class _OldProtocol(models.JanusSwimmer):
     """A model written before steps were scalar: it wrote the next state into ``out``."""
 

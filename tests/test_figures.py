@@ -20,3 +20,25 @@ def test_common_figures_are_written(tmp_path, scn):
         assert all(p.stat().st_size > 1000 for p in paths)
         assert paths[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_figures_in_background_are_the_figures_drawn_here(tmp_path, scn):
+    """A figure handed to the background writer is written, byte for byte the PNG drawn in
+    this process, by the end of the block; one that cannot be pickled is drawn here."""
+    import threading
+
+    import matplotlib.pyplot as plt
+
+    from cyberfree.figures import figures_in_background
+
+    pol = cf.RasterPolicy(np.array([[1, 2], [3, 4], [5, 6]]), scn.bounds)
+    save_figure(plot_policy_map(scn, pol, title="map"), tmp_path / "here", formats=["png"])
+    odd = plt.figure()
+    odd.lock = threading.Lock()  # not picklable
+    with figures_in_background():
+        paths = save_figure(plot_policy_map(scn, pol, title="map"), tmp_path / "there",
+                            formats=["png"])
+        save_figure(odd, tmp_path / "odd", formats=["png"])
+    assert paths == [tmp_path / "there.png"]
+    assert paths[0].read_bytes() == (tmp_path / "here.png").read_bytes()
+    assert (tmp_path / "odd.png").stat().st_size > 0

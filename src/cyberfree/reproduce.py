@@ -10,7 +10,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .api import controller_policy
-from .figures import figure_formats, plot_policy_map, plot_trajectories, save_figure
+from .figures import (
+    figure_formats,
+    figures_in_background,
+    plot_policy_map,
+    plot_trajectories,
+    save_figure,
+)
 from .interrupt import Interrupted, sigint_ignored
 from .io import write_json
 from .metrics import evaluate, ideal_evaluation, ideal_reference
@@ -212,37 +218,42 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
         timing[name] = round(time.perf_counter() - t, 3)
         return out
 
-    progress.start("ideal and null controllers", "controllers")
-    metrics["controllers"], figs = timed("controllers", _controllers_stage, scn, fig_dir,
-                                         progress)
-    figures |= figs
+    # figures are drawn by a second process while the stages compute; all of them are
+    # written when the block ends, before the report reads them
+    with figures_in_background():
+        progress.start("ideal and null controllers", "controllers")
+        metrics["controllers"], figs = timed("controllers", _controllers_stage, scn, fig_dir,
+                                             progress)
+        figures |= figs
 
-    progress.start("actuation first", "actuation")
-    af_metrics, figs, af_result = timed(
-        "actuation_first", actuation_first.run_stage, scn, fig_dir, progress,
-        progress=lambda msg: None if " try gamma=" in msg else progress(msg))  # iterates only
-    metrics["actuation_first"] = af_metrics
-    figures |= figs
+        progress.start("actuation first", "actuation")
+        af_metrics, figs, af_result = timed(
+            "actuation_first", actuation_first.run_stage, scn, fig_dir, progress,
+            progress=lambda msg: None if " try gamma=" in msg else progress(msg))  # iterates only
+        metrics["actuation_first"] = af_metrics
+        figures |= figs
 
-    progress.start("sensors: library, projections, hardware", "sensors")
-    metrics["sensors"], metrics["projections"], figs = timed(
-        "sensors", sensors.run_stage, scn, af_result.final, fig_dir, work / "hardware",
-        progress, max_rounds=3 if quick else 10)
-    figures |= figs
+        progress.start("sensors: library, projections, hardware", "sensors")
+        metrics["sensors"], metrics["projections"], figs = timed(
+            "sensors", sensors.run_stage, scn, af_result.final, fig_dir, work / "hardware",
+            progress, max_rounds=3 if quick else 10)
+        figures |= figs
 
-    progress.start("sensing first: continuous locations, actuator projections", "sensing")
-    metrics["sensing_first"], figs = timed(
-        "sensing_first", sensing_first.run_stage, scn, fig_dir, work / "hardware", progress,
-        actuation_first_metrics=metrics["projections"], **({"max_sweeps": 2} if quick else {}))
-    figures |= figs
+        progress.start("sensing first: continuous locations, actuator projections", "sensing")
+        metrics["sensing_first"], figs = timed(
+            "sensing_first", sensing_first.run_stage, scn, fig_dir, work / "hardware", progress,
+            actuation_first_metrics=metrics["projections"], **({"max_sweeps": 2} if quick else {}))
+        figures |= figs
 
-    progress.start("a noisy world: robustness curves and broken actuators", "noise")
-    from .stages import noise as noise_stage
+        progress.start("a noisy world: robustness curves and broken actuators", "noise")
+        from .stages import noise as noise_stage
 
-    metrics["noise"], figs = timed(
-        "noise", noise_stage.run_stage, scn, af_result.final, metrics["projections"], fig_dir,
-        progress, n=min(scn.montecarlo.n_eval, 100 if quick else NOISE_ROLLOUTS))
-    figures |= figs
+        metrics["noise"], figs = timed(
+            "noise", noise_stage.run_stage, scn, af_result.final, metrics["projections"], fig_dir,
+            progress, n=min(scn.montecarlo.n_eval, 100 if quick else NOISE_ROLLOUTS))
+        figures |= figs
+        stages_done = time.perf_counter()
+    timing["figures_after_stages"] = round(time.perf_counter() - stages_done, 3)
 
     for section in ("actuation_first", "sensors", "projections", "sensing_first"):
         _move_seconds(metrics[section], timing, section)

@@ -5,6 +5,7 @@ figure), draws, and returns the figure; colours of modes are the same everywhere
 from .common import (
     MODE_COLORS,
     figure_formats,
+    figures_in_background,
     mode_cmap,
     plot_fsm,
     plot_policy_map,
@@ -15,6 +16,7 @@ from .common import (
 __all__ = [
     "MODE_COLORS",
     "figure_formats",
+    "figures_in_background",
     "mode_cmap",
     "plot_fsm",
     "plot_policy_map",

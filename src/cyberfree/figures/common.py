@@ -6,9 +6,13 @@ the ``Figure``. Nothing simulates. Saving goes through :func:`save_figure` (atom
 
 from __future__ import annotations
 
+import pickle
+import signal
 from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from contextvars import ContextVar
+from multiprocessing import get_context
 from pathlib import Path
 
 import matplotlib
@@ -161,18 +165,66 @@ def plot_bars(ax, names: Sequence[str], values: Sequence[float | None], title: s
     ax.margins(y=0.18)
 
 
-def save_figure(fig, path: str | Path, formats: Sequence[str] | None = None,
-                dpi: int | None = None) -> list[Path]:
-    """Write ``fig`` as ``path.<fmt>`` for each format (default PNG and SVG), atomically;
-    close it."""
-    base = Path(path)
-    default_formats, default_dpi = _SETTINGS.get()
+#: the background writer of :func:`figures_in_background` and the saves it has pending
+_WRITER: ContextVar[tuple[ProcessPoolExecutor, list[Future]] | None] = ContextVar(
+    "figure_writer", default=None)
+
+
+def _ignore_sigint() -> None:
+    """The writer leaves Ctrl-C to the process that started it (which then stops it)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextmanager
+def figures_in_background() -> Iterator[None]:
+    """Within the block, :func:`save_figure` hands each figure to one worker process, which
+    draws and writes it while the caller computes on; on leaving, every figure is written
+    (a failed write raises here). Drawing is most of a figure's cost, and it is serial."""
+    pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=_ignore_sigint)
+    pending: list[Future] = []
+    token = _WRITER.set((pool, pending))
+    try:
+        yield
+        for job in pending:
+            job.result()
+    finally:
+        _WRITER.reset(token)
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _write(fig, base: Path, formats: Sequence[str], dpi: int) -> list[Path]:
     out = []
-    for fmt in default_formats if formats is None else formats:
+    for fmt in formats:
         target = base.with_suffix(f".{fmt}")
         with atomic_path(target) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=default_dpi if dpi is None else dpi,
-                        bbox_inches="tight")
+            fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches="tight")
         out.append(target)
     plt.close(fig)
     return out
+
+
+def _write_pickled(blob: bytes, base: Path, formats: Sequence[str], dpi: int) -> list[Path]:
+    """The background writer's job: a pickled figure, unpickled, written."""
+    return _write(pickle.loads(blob), base, formats, dpi)
+
+
+def save_figure(fig, path: str | Path, formats: Sequence[str] | None = None,
+                dpi: int | None = None) -> list[Path]:
+    """Write ``fig`` as ``path.<fmt>`` for each format (default PNG and SVG), atomically;
+    close it. Within :func:`figures_in_background` the files are there once the block ends."""
+    base = Path(path)
+    default_formats, default_dpi = _SETTINGS.get()
+    formats = tuple(default_formats if formats is None else formats)
+    dpi = default_dpi if dpi is None else int(dpi)
+    writer = _WRITER.get()
+    if writer is not None:
+        try:
+            blob = pickle.dumps(fig)
+        except (pickle.PicklingError, TypeError, AttributeError):
+            blob = None  # a figure holding something unpicklable is drawn here
+        if blob is not None:
+            plt.close(fig)
+            pool, pending = writer
+            pending.append(pool.submit(_write_pickled, blob, base, formats, dpi))
+            return [base.with_suffix(f".{fmt}") for fmt in formats]
+    return _write(fig, base, formats, dpi)

@@ -6,6 +6,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -218,9 +219,10 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
         timing[name] = round(time.perf_counter() - t, 3)
         return out
 
-    # figures are drawn by a second process while the stages compute; all of them are
-    # written when the block ends, before the report reads them
-    with figures_in_background():
+    # figures are drawn by a second process while the stages compute, all of them written
+    # when the block ends, before the report reads them; a quick run's few small PNGs are
+    # drawn here (starting the process would cost more than it saves)
+    with nullcontext() if quick else figures_in_background():
         progress.start("ideal and null controllers", "controllers")
         metrics["controllers"], figs = timed("controllers", _controllers_stage, scn, fig_dir,
                                              progress)

@@ -121,3 +121,30 @@ def test_stage_bar_totals_come_from_the_last_run():
     assert calls == [("a", 0, 2), ("a", 1, 2), ("a", 2, 2), ("a", 3, 3), ("a", 3, 3),
                      ("b", 0, None), ("b", 1, None), ("b", 1, 1)]
     assert progress.steps == {"a": 3, "b": 1} and lines[0] == "[1/2] first stage"
+
+
+def test_figures_are_drawn_in_background_only_when_asked_and_never_quick(tmp_path, monkeypatch):
+    """``cyberfree reproduce`` asks for the background figure writer; from Python it is off
+    by default (a spawned process imports the caller's main module), and a quick run never
+    uses it."""
+    import cyberfree.reproduce as rp
+
+    seen = []
+
+    def stages(scn, work, echo, quick, bar, background):
+        seen.append(background)
+        return rp.Reproduction(out=work, metrics={})
+
+    monkeypatch.setattr(rp, "_run_stages", stages)
+    scn = paper_scenario()
+    for i, (quick, asked) in enumerate([(False, False), (False, True), (True, True)]):
+        run_reproduction(scn, tmp_path / str(i), quick=quick, background_figures=asked)
+    assert seen == [False, True, False]
+
+    def refuse(*args, **kwargs):
+        seen.append(kwargs["background_figures"])
+        raise rp.OutputDirError("--out x: refused here")
+
+    monkeypatch.setattr(rp, "run_reproduction", refuse)
+    res = CliRunner().invoke(main, ["reproduce", "--out", str(tmp_path / "cli")])
+    assert res.exit_code == 2 and seen[-1] is True

@@ -87,10 +87,17 @@ def _seeded(scn: Scenario, offset: int | None, quick: bool) -> Scenario:
 
 def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
                      quick: bool = False, echo: Callable[[str], None] = print,
-                     bar: StageBar | None = None) -> Reproduction:
+                     bar: StageBar | None = None,
+                     background_figures: bool = False) -> Reproduction:
     """Run every stage on ``scn`` and write figures, ``metrics.json`` and the report;
     ``echo`` gets a line per stage step, ``bar`` (if given) each stage's steps done and
     expected (``cyberfree reproduce`` draws them as progress bars with an ETA).
+
+    With ``background_figures`` a full run's figures are drawn by a second process while
+    the stages compute (:func:`~cyberfree.figures.figures_in_background`; it imports the
+    caller's main module, so a script needs ``if __name__ == "__main__":``).
+    ``cyberfree reproduce`` asks for it; a ``quick`` run's few small PNGs are always drawn
+    in process (starting the process would cost more than it saves).
 
     The outputs are assembled in a temporary directory beside ``out`` and moved into place
     at the end, so an interrupted run leaves no half-written report; Ctrl-C raises
@@ -103,7 +110,7 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     work = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
     try:
         with figure_formats(*((("png",), 70) if quick else (("png", "svg"), 130))):
-            rep = _run_stages(scn, work, echo, quick, bar)
+            rep = _run_stages(scn, work, echo, quick, bar, background_figures and not quick)
         (work / MARKER).write_text("cyberfree reproduction\n")
         if out.exists():
             shutil.rmtree(out)  # only ever a previous reproduction (checked above)
@@ -202,7 +209,7 @@ def _save_steps(scn: Scenario, quick: bool, steps: dict[str, int]) -> None:
 
 
 def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: bool = False,
-                bar: StageBar | None = None) -> Reproduction:
+                bar: StageBar | None = None, background: bool = False) -> Reproduction:
     from .report import write_report
     from .report.comparison import paper_comparison
     from .stages import actuation_first, sensing_first, sensors
@@ -219,10 +226,8 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
         timing[name] = round(time.perf_counter() - t, 3)
         return out
 
-    # figures are drawn by a second process while the stages compute, all of them written
-    # when the block ends, before the report reads them; a quick run's few small PNGs are
-    # drawn here (starting the process would cost more than it saves)
-    with nullcontext() if quick else figures_in_background():
+    # in the background, every figure is written when the block ends, before the report
+    with figures_in_background() if background else nullcontext():
         progress.start("ideal and null controllers", "controllers")
         metrics["controllers"], figs = timed("controllers", _controllers_stage, scn, fig_dir,
                                              progress)

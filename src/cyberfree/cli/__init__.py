@@ -175,7 +175,7 @@ def reproduce(out, seed, quick, scenario) -> None:
     try:
         with PhaseBar() as bar:  # a bar per stage on stderr, its ETA from the last run
             result = run_reproduction(scn, out, seed=seed, quick=quick, echo=click.echo,
-                                      bar=bar)
+                                      bar=bar, background_figures=True)
     except OutputDirError as err:
         raise InputError(str(err)) from None
     click.echo("\n" + result.summary_text())

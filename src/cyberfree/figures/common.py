@@ -179,7 +179,9 @@ def _ignore_sigint() -> None:
 def figures_in_background() -> Iterator[None]:
     """Within the block, :func:`save_figure` hands each figure to one worker process, which
     draws and writes it while the caller computes on; on leaving, every figure is written
-    (a failed write raises here). Drawing is most of a figure's cost, and it is serial."""
+    (a failed write raises here). Drawing is most of a figure's cost, and it is serial.
+    The worker is spawned, so it imports the caller's main module: a script calling this
+    needs ``if __name__ == "__main__":`` (as for any spawned process)."""
     pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=_ignore_sigint)
     pending: list[Future] = []
     token = _WRITER.set((pool, pending))

@@ -160,13 +160,13 @@ import json, numpy as np
 from cyberfree.models import JanusSwimmer
 from cyberfree.models.generate import kernels_for
 gk = kernels_for(JanusSwimmer, 3, 2, 6, 6)
-s0 = (1.0, 1.0, 0.3); rows = JanusSwimmer().mode_rows(None)
-best = gk.mpc_hold(s0, 25, 0.02, (0.02, 0.4, 1.5707963267948966, 0.0, 0.0, 0.9),
-                   rows, np.arange(4, dtype=np.int32), np.array([1.2, 1.5, 0.0]),
-                   np.diag([10.0, 10.0, 0.0]), np.diag([10.0, 10.0, 0.0]))
-st = gk.mpc_hold.stats
-print(json.dumps({"file": gk.__file__, "best": int(best), "hits": sum(st.cache_hits.values()),
-                  "misses": sum(st.cache_misses.values())}))
+states = np.array([[1.0, 1.0, 0.3], [2.9, 4.9, 3.0], [2.0, 3.0, 1.5]])
+src = np.array([[1.0, 5.0], [3.0, 5.0], [1.0, 3.0], [3.0, 3.0], [1.0, 1.0], [3.0, 1.0]])
+codes = gk.state_codes(states, np.array([0.02, 0.4, 1.5707963267948966, 0.0, 0.0, 0.9]),
+                       src, 1e-6, np.array([[0, 1], [4, 1]], np.int64))
+st = gk.state_codes.stats
+print(json.dumps({"file": gk.__file__, "codes": codes.tolist(),
+                  "hits": sum(st.cache_hits.values()), "misses": sum(st.cache_misses.values())}))
 """
 
 
@@ -190,7 +190,7 @@ def test_a_built_in_model_s_kernels_are_written_once_and_reused(tmp_path):
     compiled = {p.name: p.stat().st_mtime_ns for p in (path.parent / "__pycache__").iterdir()}
     assert any(".nbc" in name for name in compiled)
     second = probe()
-    assert second["file"] == first["file"] and second["best"] == first["best"] == 2
+    assert second["file"] == first["file"] and second["codes"] == first["codes"] == [2, 0, 0]
     assert second["hits"] == 1 and second["misses"] == 0
     assert path.stat().st_mtime_ns == written
     assert {p.name: p.stat().st_mtime_ns

@@ -136,6 +136,8 @@ _SCRATCH = {
     "s0": "np.empty({d})", "dscr": "np.empty(cands.shape[0])",
     "rd": "np.zeros(BLOCK, np.int64)", "prev": "np.zeros(BLOCK, np.int64)",
     "run": "np.zeros(BLOCK, np.int64)", "hb": "np.zeros(BLOCK, np.int64)",
+    "P": "np.empty(({d}, BLOCK))", "Jp": "np.zeros(BLOCK)", "bJ": "np.empty(BLOCK)",
+    "bA": "np.zeros(BLOCK, np.int64)",
 }
 
 
@@ -187,13 +189,12 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     noisy world."""
     name = f"rollout_{policy}_{'noisy' if noisy else 'quiet'}"
     st = [f"S[{q}, lane]" for q in range(d)]
-    s_lane = _tuple(st)
     args = ("starts, nidx, skey, sensor, draws, stride, steps, goalmode, delta2, penalty, "
             "nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside, rows, "
             "prows, cands, hold, goal, Q, P1, diag, hbox, hist, traj, traj_act, cost, "
             "final, taken, mnext, nmem, mems, nominal, lact, lrow")
     scratch = ("S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, mem, "
-               "cell, s0, dscr")
+               "cell, s0, dscr" + (", P, Jp, bJ, bA" if policy == "mpc" else ""))
     t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
       f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2, penalty,",
       "        nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside,",
@@ -289,10 +290,8 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
           "    fx = min(max((S[0, lane] - rbox[0]) * rbox[2], 0.0), nxm1)",
           "    fy = min(max((S[1, lane] - rbox[1]) * rbox[3], 0.0), nym1)",
           "    cell[lane] = np.int32(fx) * ny + np.int32(fy)")
-    elif policy == "mpc":  # over held modes: one search per live lane, noiseless predictions
-        t(4, "for lane in range(m):",
-          "    if live[lane]:",
-          f"        acc[lane] = mpc_hold({s_lane}, H, dt, par, rows, cands, goal, Q, P1)")
+    elif policy == "mpc":  # over held modes: every lane's search in lockstep, noiseless
+        _mpc(t, 4, d, k)
     elif policy == "mig":  # SAC-style: the most negative insertion gradient, noiseless
         t(4, "for lane in range(m):",
           "    if live[lane]:",
@@ -373,28 +372,40 @@ def _steps(t: _Text, indent: int, d: int, nz: int, drawn: bool, row: str) -> Non
             t(indent + 2, f"Js[lane] += dt * ({_quad('Q', e, diag_v)})")
 
 
-def _mpc(t: _Text, d: int, k: int) -> None:
+def _mpc(t: _Text, indent: int, d: int, k: int) -> None:
+    """Exhaustive MPC over held modes (docs/method.md §2) for every lane of the block at
+    once: each candidate held for H steps from every lane's state, predicted without noise,
+    ``acc`` of a live lane the candidate that costs least (ties go to the first). The lanes
+    are the inner loop, so the predictions vectorise."""
     cur = [f"c{q}" for q in range(d)]
-    e = [f"(c{q} - goal[{q}])" for q in range(d)]
-    row = _tuple([f"rows[a, {j}]" for j in range(k)])
-    t(0, "@njit(cache=True, error_model='numpy')",
-      "def mpc_hold(s0, H, dt, par, rows, cands, goal, Q, P1):",
-      '    """Exhaustive MPC over held modes (docs/method.md §2): the candidate whose hold for',
-      '    H steps, predicted without noise, costs least; ties go to the first."""',
-      "    best = np.inf",
-      "    besta = cands[0]",
-      "    for ci in range(cands.shape[0]):",
-      "        a = cands[ci]",
-      f"        {', '.join(cur)}, = s0",
-      "        J = 0.0",
-      "        for _ in range(H):",
-      f"            {', '.join(cur)}, = model_step({_tuple(cur)}, {row}, par)",
-      f"            J += dt * ({_quad('Q', e, False)})",
-      f"        J += {_quad('P1', e, False)}",
-      "        if J < best:",
-      "            best = J",
-      "            besta = a",
-      "    return besta", "", "")
+    e = [f"(c{q} - g{q})" for q in range(d)]
+    pl = _tuple([f"P[{q}, lane]" for q in range(d)])
+    t(indent, "for lane in range(BLOCK):",
+      "    bJ[lane] = np.inf",
+      "    bA[lane] = cands[0]",
+      "for ci in range(cands.shape[0]):",
+      "    a = cands[ci]",
+      *[f"    r{j} = rows[a, {j}]" for j in range(k)],
+      "    for lane in range(BLOCK):",
+      *[f"        P[{q}, lane] = S[{q}, lane]" for q in range(d)],
+      "        Jp[lane] = 0.0")
+    for diag_v in (True, False):  # the stage cost's two forms: the same sum for finite e
+        t(indent + 1, f"if {'' if diag_v else 'not '}diag:",
+          "    for _ in range(H):",
+          "        for lane in range(BLOCK):",
+          f"            {', '.join(cur)}, = model_step({pl}, "
+          f"{_tuple([f'r{j}' for j in range(k)])}, par)",
+          *[f"            P[{q}, lane] = c{q}" for q in range(d)],
+          f"            Jp[lane] += dt * ({_quad('Q', e, diag_v)})")
+    t(indent + 1, "for lane in range(BLOCK):",
+      *[f"    c{q} = P[{q}, lane]" for q in range(d)],
+      f"    J = Jp[lane] + ({_quad('P1', e, False)})",
+      "    better = J < bJ[lane]",
+      "    bJ[lane] = J if better else bJ[lane]",
+      "    bA[lane] = a if better else bA[lane]")
+    t(indent, "for lane in range(m):",
+      "    if live[lane]:",
+      "        acc[lane] = bA[lane]")
 
 
 def _lookup_one(t: _Text, indent: int, st: list[str], has_reading: bool) -> None:
@@ -731,7 +742,6 @@ def source_text(cls: type[CellModel], key: str, d: int, k: int, nsrc: int, npar:
     t = _Text()
     t.lines.append(_HEADER.format(model=f"{cls.__module__}:{cls.__qualname__}", d=d, k=k,
                                   nz=nz, nsrc=nsrc, npar=npar, key=key))
-    _mpc(t, d, k)
     for variant in variants:
         _mig(t, d, k, npar, has_reading, variant)
     policies = ["raster", "region", "memory", "mpc"]

@@ -134,3 +134,19 @@ def test_region_policy_block_path_equals_general_path(scn, override_sensors):
     general = rollout_with(scn, pol, starts, record=True, **kw)
     np.testing.assert_array_equal(fast.cost, general.cost)
     np.testing.assert_array_equal(fast.final, general.final)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_inside_locations_are_numpy_s_unique_rows(seed):
+    """The distinct per-trajectory locations and each one's index, as np.unique gives them:
+    repeated candidates, shared x or y, and one row only."""
+    from cyberfree.simulate import _unique_rows
+
+    rng = np.random.default_rng(seed)
+    pool = np.round(rng.uniform(0, 4, (7, 2)), 1)
+    pool[1, 0] = pool[0, 0]  # the same x, another y
+    for rows in (pool[rng.integers(0, 7, 300)], np.repeat(pool, 50, axis=0), pool[:1]):
+        want, want_index = np.unique(rows, axis=0, return_inverse=True)
+        got, index = _unique_rows(rows)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(index, want_index.reshape(-1))

@@ -71,7 +71,7 @@ def _with_inside(scn: Scenario, plan: Plan, n: int, sensors: Sequence[Comparator
             raise ValueError(f"inside modes must be in 0..{scn.n_modes - 1}")
         extra, index = mode_actuators(scn), modes
     elif targets.shape == (n, 2):  # source locations: one actuator per distinct location
-        locations, index = np.unique(targets.astype(np.float64), axis=0, return_inverse=True)
+        locations, index = _unique_rows(targets.astype(np.float64))
         extra = np.column_stack([locations, np.ones(len(locations))])
     else:
         raise ValueError("inside targets must be modes (n,) or locations (n, 2)")
@@ -79,6 +79,20 @@ def _with_inside(scn: Scenario, plan: Plan, n: int, sensors: Sequence[Comparator
     plan = replace(plan, acts=np.concatenate([plan.acts, extra]),
                    osens=sensor_pairs(sensors))
     return plan, oinside
+
+
+def _unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(a, axis=0, return_inverse=True)`` of an (n, 2) float array: the distinct
+    rows in lexicographic order and each row's index among them, by one ``lexsort`` (numpy's
+    row-wise unique sorts the rows as opaque records, about 14x slower, and the sensing-first
+    search calls this once per batch of candidate locations)."""
+    order = np.lexsort((a[:, 1], a[:, 0]))
+    rows = a[order]
+    new = np.ones(len(rows), dtype=bool)
+    new[1:] = np.any(rows[1:] != rows[:-1], axis=1)
+    index = np.empty(len(a), dtype=np.int64)
+    index[order] = np.cumsum(new) - 1
+    return rows[new], index
 
 
 def noise_indices(n: int, first_index: int, noise_index: np.ndarray | None) -> np.ndarray:

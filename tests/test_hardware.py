@@ -113,6 +113,27 @@ def test_two_sensor_hand_case(small):
     json.dumps(d)
 
 
+def test_an_equal_truth_table_is_minimised_once(monkeypatch):
+    """Two stages building the same design share its logic: the second minimise of an
+    equal truth table runs no minimiser and returns the first's design; other options or
+    another table run it again."""
+    from cyberfree.hardware import logic
+
+    calls = []
+    real = logic.minimise_actuator
+    monkeypatch.setattr(logic, "minimise_actuator",
+                        lambda *a, **k: calls.append(a[1]) or real(*a, **k))
+    table = {0: 3, 1: 2, 2: 2, 5: 3, 6: 0}
+    first = minimise(TruthTable(["1/2", "1/5", "2/4"], [0, 1, 2, 5, 6], table, [2, 3]))
+    assert sorted(calls) == [2, 3]
+    again = minimise(TruthTable(["1/2", "1/5", "2/4"], [6, 5, 2, 1, 0], dict(table), [3, 2]))
+    assert again is first and len(calls) == 2
+    assert minimise(TruthTable(["1/2", "1/5", "2/4"], [0, 1, 2, 5, 6], table, [2, 3]),
+                    slack=0).to_dict() == first.to_dict() and len(calls) == 4
+    minimise(TruthTable(["1/2", "1/5", "2/4"], [0, 1, 2, 5, 6], {**table, 6: 2}, [2, 3]))
+    assert len(calls) == 6
+
+
 def test_dont_cares_are_used():
     # Code 3 (both comparators 1) never occurs, so a4 = 1/2 OR 1/5 instead of an XOR.
     design = minimise(TruthTable(["1/2", "1/5"], [0, 1, 2], {0: 0, 1: 4, 2: 4}, [4]))

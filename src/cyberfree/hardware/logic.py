@@ -717,6 +717,11 @@ def minimise(
     disagrees with the table on an occurring code.
     """
     opts = {"full_limit": full_limit, "slack": slack, "budget": budget}
+    key = (truth.sensors, truth.codes, tuple(truth.table.items()), truth.modes,
+           truth.memory_bits, tuple(truth.next_state.items()), full_limit, slack, budget)
+    design = _MINIMISED.get(key)
+    if design is not None:
+        return design
     actuators = tuple(minimise_actuator(truth, m, **opts) for m in truth.used_modes)
     state = []
     for j in range(truth.memory_bits):
@@ -724,7 +729,16 @@ def minimise(
         state.append(NextStateLogic(j, bit.terms, bit.support))
     design = LogicDesign(truth, actuators, next_state=tuple(state))
     check(design)
+    while len(_MINIMISED) >= _MINIMISED_KEPT:
+        _MINIMISED.pop(next(iter(_MINIMISED)))
+    _MINIMISED[key] = design
     return design
+
+
+#: the designs :func:`minimise` built in this process, by truth table and options: a
+#: design scored in one stage and rebuilt in another (the noisy world's) is minimised once
+_MINIMISED: dict[tuple, LogicDesign] = {}
+_MINIMISED_KEPT = 256
 
 
 def evaluate_logic(design: LogicDesign, codes: np.ndarray) -> np.ndarray:

@@ -3,7 +3,7 @@
 import numpy as np
 
 import cyberfree as cf
-from cyberfree.figures import plot_fsm, plot_policy_map, plot_trajectories, save_figure
+from cyberfree.figures import plot_fsm, plot_policy_map, plot_trajectories, save_figure, save_plot
 
 
 def test_common_figures_are_written(tmp_path, scn):
@@ -39,6 +39,18 @@ def test_figures_in_background_are_the_figures_drawn_here(tmp_path, scn):
         paths = save_figure(plot_policy_map(scn, pol, title="map"), tmp_path / "there",
                             formats=["png"])
         save_figure(odd, tmp_path / "odd", formats=["png"])
-    assert paths == [tmp_path / "there.png"]
+        # built there too: only the plot function and its inputs cross
+        built = save_plot(tmp_path / "built", plot_policy_map, scn, pol, title="map",
+                          formats=["png"])
+        # an input that cannot be pickled: built and drawn here
+        save_plot(tmp_path / "local", _titled, scn, pol, threading.Lock(), formats=["png"])
+        assert (tmp_path / "local.png").exists()
+    assert paths == [tmp_path / "there.png"] and built == [tmp_path / "built.png"]
     assert paths[0].read_bytes() == (tmp_path / "here.png").read_bytes()
+    assert built[0].read_bytes() == (tmp_path / "here.png").read_bytes()
     assert (tmp_path / "odd.png").stat().st_size > 0
+    assert (tmp_path / "local.png").read_bytes() == (tmp_path / "here.png").read_bytes()
+
+
+def _titled(scn, pol, _lock):
+    return plot_policy_map(scn, pol, title="map")

@@ -16,7 +16,7 @@ from .figures import (
     figures_in_background,
     plot_policy_map,
     plot_trajectories,
-    save_figure,
+    save_plot,
 )
 from .interrupt import Interrupted, sigint_ignored
 from .io import write_json
@@ -309,10 +309,9 @@ def _controllers_stage(scn: Scenario, fig_dir: Path, progress: Callable[[str], N
         evs.append(evaluate(scn, controller_policy(name), name=name, reference=mpc_ref))
     figures = {}
     for ev in evs:
-        figures[f"trajectories_{ev.name}"] = save_figure(
-            plot_trajectories(scn, ev.states, title=f"{ev.name}: {ev.n} trajectories"),
-            fig_dir / f"trajectories_{ev.name}")
-    figures["policy_zero"] = save_figure(
-        plot_policy_map(scn, controller_policy("zero"), title="null policy σ0"),
-        fig_dir / "policy_zero")
+        figures[f"trajectories_{ev.name}"] = save_plot(
+            fig_dir / f"trajectories_{ev.name}", plot_trajectories, scn, ev.states,
+            title=f"{ev.name}: {ev.n} trajectories")
+    figures["policy_zero"] = save_plot(fig_dir / "policy_zero", plot_policy_map, scn,
+                                       controller_policy("zero"), title="null policy σ0")
     return {ev.name: ev.to_dict() for ev in evs}, figures

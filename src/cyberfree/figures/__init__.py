@@ -11,6 +11,7 @@ from .common import (
     plot_policy_map,
     plot_trajectories,
     save_figure,
+    save_plot,
 )
 
 __all__ = [
@@ -22,4 +23,5 @@ __all__ = [
     "plot_policy_map",
     "plot_trajectories",
     "save_figure",
+    "save_plot",
 ]

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import pickle
 import signal
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from contextvars import ContextVar
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -23,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import networkx as nx  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from ..io import atomic_path  # noqa: E402
 from ..metrics import fsm_nodes, transition_counts  # noqa: E402
@@ -210,23 +212,58 @@ def _write_pickled(blob: bytes, base: Path, formats: Sequence[str], dpi: int) ->
     return _write(pickle.loads(blob), base, formats, dpi)
 
 
+def _plot_and_write(blob: bytes, base: Path, formats: Sequence[str], dpi: int) -> list[Path]:
+    """The background writer's job for :func:`save_plot`: build the figure, write it."""
+    plot, args, kwargs = pickle.loads(blob)
+    return _write(plot(*args, **kwargs), base, formats, dpi)
+
+
+def _targets(path: str | Path, formats: Sequence[str] | None, dpi: int | None
+             ) -> tuple[Path, tuple[str, ...], int]:
+    base = Path(path)
+    default_formats, default_dpi = _SETTINGS.get()
+    return (base, tuple(default_formats if formats is None else formats),
+            default_dpi if dpi is None else int(dpi))
+
+
+def _hand_over(job, blob_of, base: Path, formats: tuple[str, ...], dpi: int
+               ) -> list[Path] | None:
+    """Within :func:`figures_in_background`, submit ``job(blob_of(), ...)`` to the writer
+    and return the paths it will write; None (the caller draws) outside the block or when
+    ``blob_of`` cannot pickle what it holds."""
+    writer = _WRITER.get()
+    if writer is None:
+        return None
+    try:
+        blob = blob_of()
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return None
+    pool, pending = writer
+    pending.append(pool.submit(job, blob, base, formats, dpi))
+    return [base.with_suffix(f".{fmt}") for fmt in formats]
+
+
 def save_figure(fig, path: str | Path, formats: Sequence[str] | None = None,
                 dpi: int | None = None) -> list[Path]:
     """Write ``fig`` as ``path.<fmt>`` for each format (default PNG and SVG), atomically;
     close it. Within :func:`figures_in_background` the files are there once the block ends."""
-    base = Path(path)
-    default_formats, default_dpi = _SETTINGS.get()
-    formats = tuple(default_formats if formats is None else formats)
-    dpi = default_dpi if dpi is None else int(dpi)
-    writer = _WRITER.get()
-    if writer is not None:
-        try:
-            blob = pickle.dumps(fig)
-        except (pickle.PicklingError, TypeError, AttributeError):
-            blob = None  # a figure holding something unpicklable is drawn here
-        if blob is not None:
-            plt.close(fig)
-            pool, pending = writer
-            pending.append(pool.submit(_write_pickled, blob, base, formats, dpi))
-            return [base.with_suffix(f".{fmt}") for fmt in formats]
+    base, formats, dpi = _targets(path, formats, dpi)
+    handed = _hand_over(_write_pickled, lambda: pickle.dumps(fig), base, formats, dpi)
+    if handed is not None:
+        plt.close(fig)
+        return handed
     return _write(fig, base, formats, dpi)
+
+
+def save_plot(path: str | Path, plot: Callable[..., Figure], /, *args: Any,
+              formats: Sequence[str] | None = None, dpi: int | None = None,
+              **kwargs: Any) -> list[Path]:
+    """:func:`save_figure` of ``plot(*args, **kwargs)``. Within
+    :func:`figures_in_background` the writer builds the figure as well as drawing it: only
+    ``plot`` (a module-level function) and its inputs cross, so the caller computes on."""
+    base, formats, dpi = _targets(path, formats, dpi)
+    handed = _hand_over(_plot_and_write, lambda: pickle.dumps((plot, args, kwargs)), base,
+                        formats, dpi)
+    if handed is not None:
+        return handed
+    return _write(plot(*args, **kwargs), base, formats, dpi)

@@ -6,7 +6,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ..figures import save_figure
+from ..figures import save_plot
 from ..figures.actuation import plot_chattering, plot_iterates, plot_line_search_profile
 from ..scenario import Scenario
 from ..synthesis.chattering import ChatteringResult, chattering_policy
@@ -45,12 +45,12 @@ def write_figures(scn: Scenario, result: ActuationFirstResult, chat: ChatteringR
     fig_dir = Path(fig_dir)
     out: dict[str, list[Path]] = {}
     if result.profile is not None:
-        out["fig3_line_search"] = save_figure(plot_line_search_profile(scn, result.profile),
-                                              fig_dir / FIGURES["fig3_line_search"])
-    out["fig4_chattering"] = save_figure(plot_chattering(scn, chat),
-                                         fig_dir / FIGURES["fig4_chattering"])
-    out["fig5_actuation_first"] = save_figure(plot_iterates(scn, result),
-                                              fig_dir / FIGURES["fig5_actuation_first"])
+        out["fig3_line_search"] = save_plot(fig_dir / FIGURES["fig3_line_search"],
+                                            plot_line_search_profile, scn, result.profile)
+    out["fig4_chattering"] = save_plot(fig_dir / FIGURES["fig4_chattering"], plot_chattering,
+                                       scn, chat)
+    out["fig5_actuation_first"] = save_plot(fig_dir / FIGURES["fig5_actuation_first"],
+                                            plot_iterates, scn, result)
     return out
 
 

@@ -49,7 +49,7 @@ def run_stage(scn: Scenario, actuation_first: Policy, projections: Mapping[str, 
               ) -> tuple[dict, dict[str, list[Path]]]:
     """Robustness curves (diffusion; sensor noise for the sensed designs) and single
     failures of the paper's designs, over ``n`` seeded starts (default the scenario's)."""
-    from ..figures import save_figure
+    from ..figures import save_plot
 
     designs = paper_designs(scn, actuation_first, projections)
     n = scn.montecarlo.n_eval if n is None else n
@@ -66,10 +66,10 @@ def run_stage(scn: Scenario, actuation_first: Policy, projections: Mapping[str, 
     names_d = list(dict.fromkeys(r["name"] for r in diffusion["rows"]))
     names_s = list(dict.fromkeys(r["name"] for r in sensor["rows"]))
     figures = {
-        "noise_diffusion": save_figure(robustness_figure(diffusion, "Diffusion"),
-                                       fig_dir / "noise_diffusion"),
-        "noise_sensor": save_figure(robustness_figure(sensor, "Sensor noise"),
-                                    fig_dir / "noise_sensor"),
+        "noise_diffusion": save_plot(fig_dir / "noise_diffusion", robustness_figure, diffusion,
+                                     "Diffusion"),
+        "noise_sensor": save_plot(fig_dir / "noise_sensor", robustness_figure, sensor,
+                                  "Sensor noise"),
     }
     metrics = {"n": n, "diffusion": diffusion, "sensor": sensor,
                "diffusion_verdicts": verdicts(diffusion, names_d),

@@ -445,7 +445,7 @@ def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True,
 
     Returns key → written path (``design.json`` is written last: it marks a complete set).
     """
-    from ..figures import MODE_COLORS, save_figure
+    from ..figures import MODE_COLORS, save_plot
     from ..figures.sensors import design_figure
     from ..hardware import export_design
     from ..io import write_json
@@ -466,9 +466,9 @@ def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True,
     paths: dict[str, Path] = {}
     paths[kind] = write_json(out / f"{kind}.json", record)
     if figures:
-        fig = design_figure(design.scenario, design.name, design.region_map,
-                            design.region_modes, logic=design.logic, summary=_caption(design))
-        for p in save_figure(fig, out / "design"):
+        for p in save_plot(out / "design", design_figure, design.scenario, design.name,
+                           design.region_map, design.region_modes, logic=design.logic,
+                           summary=_caption(design)):
             paths[f"figure_{p.suffix[1:]}"] = p
     paths |= export_design(design.logic, out, metrics, colors=MODE_COLORS,
                            check=design.hardware, replay=replay)  # design.json last
@@ -521,7 +521,7 @@ def run_stage(scn: Scenario, reference_policy: Policy | None, fig_dir: Path, hw_
     9, 10, 11 into ``fig_dir``. Returns ``(metrics["sensors"], metrics["projections"],
     figures)``; paths inside the metrics are relative to ``hw_dir.parent``.
     """
-    from ..figures import save_figure
+    from ..figures import save_plot
     from ..figures.sensors import design_figure, designs_figure, sensor_library_figure
 
     fig_dir, hw_dir = Path(fig_dir), Path(hw_dir)
@@ -564,20 +564,19 @@ def run_stage(scn: Scenario, reference_policy: Policy | None, fig_dir: Path, hw_
     t1 = time.perf_counter()
     figures: dict[str, list[Path]] = {}
     med, high = parse_sensors("medium", scn), parse_sensors("high", scn)
-    figures[FIGURES["fig7"]] = save_figure(
-        sensor_library_figure(scn, med, region_map(scn, med), region_map(scn, high),
-                              equivalence_classes(scn)), fig_dir / FIGURES["fig7"])
+    figures[FIGURES["fig7"]] = save_plot(
+        fig_dir / FIGURES["fig7"], sensor_library_figure, scn, med, region_map(scn, med),
+        region_map(scn, high), equivalence_classes(scn))
     for key, name in (("fig9", "low"), ("fig10", "high"), ("medium", "medium")):
         if name not in designs:
             continue
         d = designs[name]
         stem = FIGURES[key]
-        figures[stem] = save_figure(
-            design_figure(scn, name, d.region_map, d.table, logic=d.logic,
-                          summary=_caption(d)), fig_dir / stem)
+        figures[stem] = save_plot(fig_dir / stem, design_figure, scn, name, d.region_map,
+                                  d.table, logic=d.logic, summary=_caption(d))
     cols = [("reference", reference_policy, ref_ev)] + [
         (n, designs[n].policy, designs[n].evaluation) for n in ("high", "medium", "low")
         if n in designs]
-    figures[FIGURES["fig11"]] = save_figure(designs_figure(scn, cols), fig_dir / FIGURES["fig11"])
+    figures[FIGURES["fig11"]] = save_plot(fig_dir / FIGURES["fig11"], designs_figure, scn, cols)
     summary["seconds"] = {"designs": t1 - t0, "figures": time.perf_counter() - t1}
     return summary, projections, figures

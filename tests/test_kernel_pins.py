@@ -114,6 +114,29 @@ def _case_goal_locations(scn):
                              noise_index=np.arange(n) // 2))
 
 
+def _case_region_inside(scn):
+    """Sensing first's search: a region policy whose own regions take per-trajectory source
+    locations (the inside sensors are the policy's), fixed horizon, recorded."""
+    n = 150
+    pol = _region(scn)
+    starts = _starts(scn, n)
+    codes = cf.sensors.region_codes(starts[:, :2], scn, pol.sensors)
+    places = np.random.default_rng(9).uniform(0.5, 3.5, (n, 2))
+    return _res(rollout_with(scn, pol, starts, steps=80, record=True,
+                             inside=(pol.sensors, codes, places)))
+
+
+def _case_region_inside_other(scn):
+    """A region policy overridden inside the regions of other sensors, in goal mode."""
+    n = 150
+    sens = parse_sensors("low", scn)
+    starts = _starts(scn, n)
+    codes = cf.sensors.region_codes(starts[:, :2], scn, sens)
+    modes = (np.arange(n) % scn.n_modes).astype(np.int64)
+    return _res(rollout_with(scn, _region(scn), starts, steps=300, goal_delta=0.1,
+                             penalty=100.0, inside=(sens, codes, modes)))
+
+
 def _case_goal_region(scn):
     return _res(rollout_with(scn, _region(scn), _starts(scn), steps=300, goal_delta=0.1))
 
@@ -187,6 +210,8 @@ CASES = {
     "goal_override": _case_goal_override,
     "goal_locations": _case_goal_locations,
     "goal_region": _case_goal_region,
+    "region_inside": _case_region_inside,
+    "region_inside_other": _case_region_inside_other,
     "mpc": _case_mpc,
     "mpc_mig": _case_mpc_mig,
     "mpc_record": _case_mpc_record,
@@ -229,6 +254,14 @@ PINS = {
     ('goal_locations', 'diffusion'): '54876b947007887d',
     ('goal_locations', 'receptor'): '045c2343c5086a4d',
     ('goal_locations', 'broken'): '0528ab6395a8794e',
+    ('region_inside', 'quiet'): '923d732bb324592b',
+    ('region_inside', 'diffusion'): '1e6639d5b781f0a9',
+    ('region_inside', 'receptor'): '2214edd65c6dbdc9',
+    ('region_inside', 'broken'): 'd3cb182e04be1f9f',
+    ('region_inside_other', 'quiet'): 'd0a1a926a9e12392',
+    ('region_inside_other', 'diffusion'): 'a7b396c24541528c',
+    ('region_inside_other', 'receptor'): '6ccf292ffc014d26',
+    ('region_inside_other', 'broken'): 'cf61a95961e665c0',
     ('goal_region', 'quiet'): 'b2c9e8b748f4263a',
     ('goal_region', 'diffusion'): '856aefcb1853b5b6',
     ('goal_region', 'receptor'): '4ddd5aadef54e9eb',

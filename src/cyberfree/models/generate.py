@@ -137,7 +137,7 @@ _SCRATCH = {
     "rd": "np.zeros(BLOCK, np.int64)", "prev": "np.zeros(BLOCK, np.int64)",
     "run": "np.zeros(BLOCK, np.int64)", "hb": "np.zeros(BLOCK, np.int64)",
     "P": "np.empty(({d}, BLOCK))", "Jp": "np.zeros(BLOCK)", "bJ": "np.empty(BLOCK)",
-    "bA": "np.zeros(BLOCK, np.int64)",
+    "bA": "np.zeros(BLOCK, np.int64)", "OR": "np.zeros(({k}, BLOCK))",
 }
 
 
@@ -194,7 +194,8 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
             "prows, cands, hold, goal, Q, P1, diag, hbox, hist, traj, traj_act, cost, "
             "final, taken, mnext, nmem, mems, nominal, lact, lrow")
     scratch = ("S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, mem, "
-               "cell, s0, dscr" + (", P, Jp, bJ, bA" if policy == "mpc" else ""))
+               "cell, s0, dscr" + (", P, Jp, bJ, bA" if policy == "mpc" else "")
+               + (", OR" if policy in ("raster", "region") else ""))
     t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
       f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2, penalty,",
       "        nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside,",
@@ -226,11 +227,13 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "    do_hist = hist.shape[0] > 0",
       "    do_traj = traj.shape[0] > 0",
       f"    reads = {'True' if policy in ('region', 'memory') else 'per_traj'}",
+      "    osame = " + ("per_traj and np.array_equal(osens, sens)"
+                       if policy in ("region", "memory") else "False"),
       "    do_mems = mems.shape[0] > 0",
       "    nxm1 = raster.shape[0] - 1.0",
       "    nym1 = raster.shape[1] - 1.0",
       "    ny = np.int32(raster.shape[1])",
-      "    direct = not per_traj and nhold == 0  # the looked-up rows are the applied ones",
+      "    direct = nhold == 0  # the looked-up rows (or a lane's inside row) are applied",
       *[f"    g{q} = goal[{q}]" for q in range(d)],
       *[f"    Qd{q} = Q[{q}, {q}]" for q in range(d)])
     body = len(t.lines)
@@ -247,6 +250,8 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "                if per_traj:",
       "                    ocodes[lane] = oinside[i, 0]",
       "                    oacts[lane] = oinside[i, 1]",
+      *([f"                    OR[{j}, lane] = prows[np.uint32(oacts[lane]), {j}]"
+         for j in range(k)] if policy in ("raster", "region") else []),
       "            if do_traj:",
       "                for lane in range(m):",
       *[f"                    traj[i0 + lane, 0, {q}] = S[{q}, lane]" for q in range(d)],
@@ -299,22 +304,34 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
           "        acc[lane] = mig_choose(s0, H, dt, eps2, par, raster, rbox, sens, table, src,",
           "                               rows, cands, goal, Q, P1, nominal, dscr)")
     ind = 4
-    if lookup:  # the rows of the looked-up index in one gather, unless overridden or held
+    if lookup:  # the rows of the looked-up index in one gather, unless held; an inside
+        # override is a select against the lane's own row, loaded at its start
         t(4, "if direct:",
+          "    if per_traj:")
+        _inside_codes(t, 6)
+        t(6, "for lane in range(BLOCK):",
+          f"    li = np.uint32({index}[lane])",
+          "    ov = oc[lane] == ocodes[lane]",
+          *[f"    R[{j}, lane] = OR[{j}, lane] if ov else lrow[{j}, li]" for j in range(k)],
+          "if do_traj:",
+          "    for lane in range(m):",
+          "        acc[lane] = (oacts[lane] if oc[lane] == ocodes[lane]",
+          f"                     else lact[np.uint32({index}[lane])])")
+        t(5, "else:",
           "    for lane in range(BLOCK):",
           f"        li = np.uint32({index}[lane])",
           *[f"        R[{j}, lane] = lrow[{j}, li]" for j in range(k)],
           "    if do_traj:",
           "        for lane in range(m):",
-          f"            acc[lane] = lact[np.uint32({index}[lane])]",
-          "else:",
+          f"            acc[lane] = lact[np.uint32({index}[lane])]")
+        t(4, "else:",
           "    for lane in range(BLOCK):",
           f"        acc[lane] = lact[np.uint32({index}[lane])]")
         ind = 5
-    t(ind, "if per_traj:",
-      "    block_codes(ld, osens, co)",
-      "    for lane in range(BLOCK):",
-      "        acc[lane] = oacts[lane] if co[lane] == ocodes[lane] else acc[lane]",
+    t(ind, "if per_traj:")
+    _inside_codes(t, ind + 1)
+    t(ind, "    for lane in range(BLOCK):",
+      "        acc[lane] = oacts[lane] if oc[lane] == ocodes[lane] else acc[lane]",
       "if k < nhold:",
       "    for lane in range(BLOCK):",
       "        acc[lane] = hl[lane] if hl[lane] >= 0 else acc[lane]")
@@ -346,6 +363,14 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     # the body was written at the depth of the chunk and block loops: two levels out
     t.lines[body:] = [line[8:] if line.startswith(" " * 8) else line for line in t.lines[body:]]
     t(0, "", "")
+
+
+def _inside_codes(t: _Text, indent: int) -> None:
+    """``oc``: every lane's code under the inside override's sensors (``osens``); the
+    policy's own codes when they are the policy's sensors (``osame``)."""
+    t(indent, "if not osame:",
+      "    block_codes(ld, osens, co)",
+      "oc = cb if osame else co")
 
 
 def _steps(t: _Text, indent: int, d: int, nz: int, drawn: bool, row: str) -> None:

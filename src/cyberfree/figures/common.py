@@ -6,11 +6,12 @@ the ``Figure``. Nothing simulates. Saving goes through :func:`save_figure` (atom
 
 from __future__ import annotations
 
+import os
 import pickle
 import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from contextvars import ContextVar
 from multiprocessing import get_context
 from pathlib import Path
@@ -172,19 +173,28 @@ _WRITER: ContextVar[tuple[ProcessPoolExecutor, list[Future]] | None] = ContextVa
     "figure_writer", default=None)
 
 
-def _ignore_sigint() -> None:
-    """The writer leaves Ctrl-C to the process that started it (which then stops it)."""
+def _start_writer() -> None:
+    """The writer leaves Ctrl-C to the process that started it (which then stops it), and
+    runs at the lowest priority: it draws in the cycles the stages leave idle. At the same
+    priority it would take a core from a parallel kernel's threads, each of which then
+    waits for the descheduled one (the sensing-first search ran 2x slower so)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with suppress(OSError, AttributeError):
+        os.nice(19)
 
 
 @contextmanager
-def figures_in_background() -> Iterator[None]:
-    """Within the block, :func:`save_figure` hands each figure to one worker process, which
-    draws and writes it while the caller computes on; on leaving, every figure is written
-    (a failed write raises here). Drawing is most of a figure's cost, and it is serial.
-    The worker is spawned, so it imports the caller's main module: a script calling this
-    needs ``if __name__ == "__main__":`` (as for any spawned process)."""
-    pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=_ignore_sigint)
+def figures_in_background(workers: int = 2) -> Iterator[None]:
+    """Within the block, :func:`save_figure` and :func:`save_plot` hand each figure to
+    ``workers`` processes, which draw and write it while the caller computes on; on leaving,
+    every figure is written (a failed write raises here). Drawing is most of a figure's
+    cost, and it is serial: with two workers the figures left when the caller is done are
+    drawn two at a time. The workers are spawned, so they import the caller's main module:
+    a script calling this needs ``if __name__ == "__main__":`` (as for any spawned process)."""
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1; got {workers}")
+    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+                               initializer=_start_writer)
     pending: list[Future] = []
     token = _WRITER.set((pool, pending))
     try:

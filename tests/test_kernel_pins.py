@@ -90,15 +90,20 @@ def _case_hold(scn):
                              n_hold=5))
 
 
-def _case_goal_override(scn):
-    """Algorithm 2's inner loop: goal mode, each trajectory with its own region override."""
+def _goal_modes_inside(scn, policy, sensors):
+    """Goal mode, each trajectory with its own mode inside its region of ``sensors``."""
     n = 150
-    sens = parse_sensors("medium", scn)
+    sens = parse_sensors(sensors, scn)
     starts = _starts(scn, n)
     codes = cf.sensors.region_codes(starts[:, :2], scn, sens)
-    targets = (np.arange(n) % scn.n_modes).astype(np.int64)
-    return _res(rollout_with(scn, benchmark_policy(scn), starts, steps=300, goal_delta=0.1,
-                             penalty=100.0, inside=(sens, codes, targets)))
+    modes = (np.arange(n) % scn.n_modes).astype(np.int64)
+    return _res(rollout_with(scn, policy, starts, steps=300, goal_delta=0.1, penalty=100.0,
+                             inside=(sens, codes, modes)))
+
+
+def _case_goal_override(scn):
+    """Algorithm 2's inner loop: goal mode, each trajectory with its own region override."""
+    return _goal_modes_inside(scn, benchmark_policy(scn), "medium")
 
 
 def _case_goal_locations(scn):
@@ -128,13 +133,7 @@ def _case_region_inside(scn):
 
 def _case_region_inside_other(scn):
     """A region policy overridden inside the regions of other sensors, in goal mode."""
-    n = 150
-    sens = parse_sensors("low", scn)
-    starts = _starts(scn, n)
-    codes = cf.sensors.region_codes(starts[:, :2], scn, sens)
-    modes = (np.arange(n) % scn.n_modes).astype(np.int64)
-    return _res(rollout_with(scn, _region(scn), starts, steps=300, goal_delta=0.1,
-                             penalty=100.0, inside=(sens, codes, modes)))
+    return _goal_modes_inside(scn, _region(scn), "low")
 
 
 def _case_goal_region(scn):

@@ -93,11 +93,12 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     ``echo`` gets a line per stage step, ``bar`` (if given) each stage's steps done and
     expected (``cyberfree reproduce`` draws them as progress bars with an ETA).
 
-    With ``background_figures`` a full run's figures are drawn by a second process while
-    the stages compute (:func:`~cyberfree.figures.figures_in_background`; it imports the
-    caller's main module, so a script needs ``if __name__ == "__main__":``).
-    ``cyberfree reproduce`` asks for it; a ``quick`` run's few small PNGs are always drawn
-    in process (starting the process would cost more than it saves).
+    With ``background_figures`` a full run's figures are built and drawn by two
+    low-priority worker processes while the stages compute
+    (:func:`~cyberfree.figures.figures_in_background`; they import the caller's main
+    module, so a script needs ``if __name__ == "__main__":``). ``cyberfree reproduce`` asks
+    for it; a ``quick`` run's few small PNGs are always drawn in process (starting the
+    workers would cost more than it saves).
 
     The outputs are assembled in a temporary directory beside ``out`` and moved into place
     at the end, so an interrupted run leaves no half-written report; Ctrl-C raises

@@ -113,12 +113,16 @@ def _read_all(t: _Text, indent: int, has_reading: bool, st: list[str], nsrc: int
     """Every source's reading of every lane into ``ld``: one lane loop with the sources
     unrolled, so what a model's reading computes from the state alone (the Janus cap's
     sine and cosine of the heading) is computed once per lane, not once per source. The
-    source positions are scalars first (an array read in the loop may alias its stores,
-    which keeps it scalar)."""
+    source positions are scalars first and the lane's state is read once, before the
+    stores (an array read after a store to another array may alias it, so the compiler
+    would read it again and recompute what depends on it)."""
     t(indent, *[f"sx{u}, sy{u} = src[{u}, 0], src[{u}, 1]" for u in range(nsrc)])
+    mine = [f"sl{i}" for i in range(len(st))]
     t(indent, f"for lane in range({lanes}):",
-      *[f"    ld[{u}, lane] = {_reading_expr(has_reading, st, str(u), f'sx{u}', f'sy{u}')}"
-        for u in range(nsrc)])
+      f"    {', '.join(mine)}, = {', '.join(st)},",
+      *[f"    rl{u} = {_reading_expr(has_reading, mine, str(u), f'sx{u}', f'sy{u}')}"
+        for u in range(nsrc)],
+      *[f"    ld[{u}, lane] = rl{u}" for u in range(nsrc)])
 
 
 #: a block's scratch arrays and how each starts: the lanes' state, rows and draws (d, k

@@ -22,6 +22,7 @@ import hashlib
 import importlib.util
 import inspect
 import os
+import py_compile
 import re
 import sys
 from functools import cache
@@ -879,10 +880,15 @@ def kernels_for(cls: type[CellModel], d: int, k: int, nsrc: int, npar: int) -> M
     root = _cache_root()
     root.mkdir(parents=True, exist_ok=True)
     path = root / f"cell_{key}.py"
-    if not path.exists() or path.read_text(encoding="utf-8") != text:
+    written = not path.exists() or path.read_text(encoding="utf-8") != text
+    if written:
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)  # never rewritten afterwards: numba's cache keys on the file
+    if written or not os.path.exists(importlib.util.cache_from_source(str(path))):
+        # its bytecode too, even where Python writes none (PYTHONDONTWRITEBYTECODE): a
+        # process loads the long module without parsing it (written atomically)
+        py_compile.compile(str(path), doraise=True)
     name = f"cyberfree_cell_kernels_{key}"
     if name in sys.modules:
         return sys.modules[name]

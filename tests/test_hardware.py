@@ -33,6 +33,7 @@ from cyberfree.hardware import (
     sbol_document,
     simulate_testbench,
     synthesis_stats,
+    synthesis_stats_many,
     testbench,
     to_verilog,
     to_verilog_case,
@@ -299,6 +300,22 @@ def test_counts_are_cached_per_logic_function(small):
     size = len(synthesis_module._CACHE)
     assert synthesis_stats(renamed) == first  # other names, the same function: no new run
     assert len(synthesis_module._CACHE) == size
+
+
+@needs_yosys
+def test_several_designs_counted_in_one_yosys_process_as_one_by_one(small, large, monkeypatch):
+    one_by_one = []
+    for design in (small, large):
+        monkeypatch.setattr(synthesis_module, "_CACHE", {})
+        one_by_one.append(synthesis_stats(design))
+    runs = []
+    real = synthesis_module._yosys
+    monkeypatch.setattr(synthesis_module, "_CACHE", {})
+    monkeypatch.setattr(synthesis_module, "_yosys",
+                        lambda modules, *a: runs.append(len(modules)) or real(modules, *a))
+    assert synthesis_stats_many([large, small, large]) == [one_by_one[1], *one_by_one]
+    assert runs == [2]  # one process for the two distinct modules
+    assert synthesis_stats_many([small]) == [one_by_one[0]] and runs == [2]
 
 
 def test_fabrication_record_names_what_exceeds(small, large):

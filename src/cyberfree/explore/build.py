@@ -19,39 +19,40 @@ from typing import Any
 __all__ = ["build_chunk", "build_one"]
 
 
-def build_one(sensor_names: Sequence[str], table: Mapping, memory_bits: int = 0
-              ) -> dict[str, Any]:
-    """Logic, HDL and tool verdicts of one region table (code → mode; with ``memory_bits``
-    b > 0 (code, memory) → (mode, next memory)); a design with more sensors than the logic
-    minimiser takes is recorded as not built, with the reason."""
+def _logic(sensor_names: Sequence[str], table: Mapping, memory_bits: int):
+    """The minimised logic of a region table; None past the minimiser's sensor limit."""
+    from ..hardware import MAX_LOGIC_SENSORS, design_from_policy, mealy_design
+
+    if len(sensor_names) > MAX_LOGIC_SENSORS:
+        return None
+    if memory_bits:
+        codes = sorted({int(c) for c, _ in table})
+        modes = sorted({int(v[0]) for v in table.values()} - {0})
+        return mealy_design(list(sensor_names), codes, dict(table), modes, memory_bits)
+    codes = sorted(int(c) for c in table)
+    modes = sorted({int(m) for m in table.values()} - {0})
+    return design_from_policy(list(sensor_names), codes,
+                              {int(c): int(m) for c, m in table.items()}, modes)
+
+
+def _built(logic, n_sensors: int, memory_bits: int) -> dict[str, Any]:
+    """The record of one design's logic (None: not built, with the reason)."""
     from ..hardware import (
         MAX_LOGIC_SENSORS,
         check_hardware,
-        design_from_policy,
         fabrication_record,
-        mealy_design,
         testbench,
         to_verilog,
         to_verilog_case,
     )
 
-    if len(sensor_names) > MAX_LOGIC_SENSORS:
+    if logic is None:
         return {"gates": None, "nor_gates": None, "logic_depth": None, "flip_flops": None,
                 "memory_bits": memory_bits, "bench_passed": None,
                 "logic": {}, "literals": None, "terms": None, "verilog": None,
                 "verilog_case": None, "testbench": None, "fabrication": None,
-                "not_built": f"{len(sensor_names)} sensors: the logic minimiser takes at most "
+                "not_built": f"{n_sensors} sensors: the logic minimiser takes at most "
                              f"{MAX_LOGIC_SENSORS}"}
-
-    if memory_bits:
-        codes = sorted({int(c) for c, _ in table})
-        modes = sorted({int(v[0]) for v in table.values()} - {0})
-        logic = mealy_design(list(sensor_names), codes, dict(table), modes, memory_bits)
-    else:
-        codes = sorted(int(c) for c in table)
-        modes = sorted({int(m) for m in table.values()} - {0})
-        logic = design_from_policy(list(sensor_names), codes, {int(c): int(m) for c, m in
-                                                              table.items()}, modes)
     hw = check_hardware(logic, bench=True)
     return {**hw.record(), "memory_bits": memory_bits, "bench_passed": hw.bench_passed,
             "logic": logic.expression_strings("sensors"),
@@ -60,10 +61,23 @@ def build_one(sensor_names: Sequence[str], table: Mapping, memory_bits: int = 0
             "testbench": testbench(logic), "fabrication": fabrication_record(logic, hw.stats)}
 
 
+def build_one(sensor_names: Sequence[str], table: Mapping, memory_bits: int = 0
+              ) -> dict[str, Any]:
+    """Logic, HDL and tool verdicts of one region table (code → mode; with ``memory_bits``
+    b > 0 (code, memory) → (mode, next memory)); a design with more sensors than the logic
+    minimiser takes is recorded as not built, with the reason."""
+    return _built(_logic(sensor_names, table, memory_bits), len(sensor_names), memory_bits)
+
+
 def build_chunk(inputs: Any, items: Sequence[tuple[int, int, Mapping]]
                 ) -> list[dict[str, Any]]:
     """:func:`build_one` for each ``(sensor mask, memory bits, table)`` of a sweep's
-    space."""
+    space, the gates of all counted by one yosys process."""
+    from ..hardware import synthesis_stats_many
+
     space = inputs.space
-    return [build_one([c.name for c in space.sensors_of(s_mask)], table, bits)
-            for s_mask, bits, table in items]
+    names = [[c.name for c in space.sensors_of(s_mask)] for s_mask, _, _ in items]
+    logics = [_logic(n, table, bits) for n, (_, bits, table) in zip(names, items, strict=True)]
+    synthesis_stats_many([g for g in logics if g is not None])  # counted once, kept
+    return [_built(g, len(n), bits)
+            for g, n, (_, bits, _) in zip(logics, names, items, strict=True)]

@@ -60,6 +60,7 @@ from .synthesis import (
     gate_count,
     logic_depth,
     synthesis_stats,
+    synthesis_stats_many,
     yosys_package_version,
 )
 from .verilog import (
@@ -125,6 +126,7 @@ __all__ = [
     "separating_supports",
     "simulate_testbench",
     "synthesis_stats",
+    "synthesis_stats_many",
     "testbench",
     "to_verilog",
     "to_verilog_case",

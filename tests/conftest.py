@@ -1,3 +1,6 @@
+import fcntl
+import json
+import os
 import sys
 from pathlib import Path
 
@@ -45,9 +48,21 @@ def cache(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def quick_reproduction(tmp_path_factory):
-    """One ``reproduce --quick`` run shared by the tests that read its outputs."""
+    """One ``reproduce --quick`` run shared by the tests that read its outputs. Under
+    pytest-xdist the first worker to ask makes it in the run's common folder and the others
+    wait for it there (a lock file), then read it: one run for the whole session."""
     from cyberfree import paper_scenario
-    from cyberfree.reproduce import run_reproduction
+    from cyberfree.reproduce import Reproduction, run_reproduction
 
-    out = tmp_path_factory.mktemp("repro") / "quick"
-    return run_reproduction(paper_scenario(), out, quick=True, echo=lambda _m: None)
+    def make(out):
+        return run_reproduction(paper_scenario(), out, quick=True, echo=lambda _m: None)
+
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return make(tmp_path_factory.mktemp("repro") / "quick")
+    root = tmp_path_factory.getbasetemp().parent  # this run's, shared by its workers
+    out = root / "quick-reproduction"
+    with open(root / "quick-reproduction.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if not (out / "metrics.json").is_file():  # moved into place whole, at its end
+            return make(out)
+    return Reproduction(out, json.loads((out / "metrics.json").read_text(encoding="utf-8")))

@@ -148,3 +148,23 @@ def test_figures_are_drawn_in_background_only_when_asked_and_never_quick(tmp_pat
     monkeypatch.setattr(rp, "run_reproduction", refuse)
     res = CliRunner().invoke(main, ["reproduce", "--out", str(tmp_path / "cli")])
     assert res.exit_code == 2 and seen[-1] is True
+
+
+def test_a_cold_cache_compiles_the_later_stages_loops_in_another_process(monkeypatch):
+    """The later stages' loops (region designs, then the noisy world's region, raster and
+    MPC rollouts) compiled ahead; with all of them in the cache no process starts."""
+    from cyberfree import reproduce as rp
+    from cyberfree import simulate
+
+    scn = paper_scenario()
+    pairs = rp._later_rollouts(scn)
+    assert [(p.plan(w).kind, w is scn) for w, p in pairs] == [
+        ("region", True), ("region", False), ("raster", False), ("mpc", False)]
+    rp._compile(pairs)
+    assert all(simulate.rollout_compiled(*p) for p in pairs)
+    with rp._kernels_ahead(scn) as proc:
+        assert proc is None
+    monkeypatch.setattr(simulate, "rollout_compiled", lambda *_: False)  # as if cold
+    with rp._kernels_ahead(scn) as proc:
+        assert proc is not None and proc.pid is not None
+    assert proc.exitcode == 0

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import shutil
+import signal
 import tempfile
 import time
-from collections.abc import Callable
-from contextlib import nullcontext
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
+from multiprocessing import get_context
+from multiprocessing.process import BaseProcess
 from pathlib import Path
 
 from .api import controller_policy
@@ -21,6 +24,7 @@ from .figures import (
 from .interrupt import Interrupted, sigint_ignored
 from .io import write_json
 from .metrics import evaluate, ideal_evaluation, ideal_reference
+from .policies import Policy
 from .scenario import Scenario
 
 __all__ = ["OutputDirError", "Reproduction", "run_reproduction", "MARKER"]
@@ -209,6 +213,63 @@ def _save_steps(scn: Scenario, quick: bool, steps: dict[str, int]) -> None:
         pass
 
 
+def _later_rollouts(scn: Scenario) -> list[tuple[Scenario, Policy]]:
+    """A world and a policy for each rollout loop the later stages run first: the sensors
+    stage's region designs, then the noisy world's region, raster and MPC rollouts."""
+    from .bench import benchmark_policy
+    from .controllers import MPC
+    from .noise import with_noise
+    from .policies import RegionPolicy
+    from .sensors import parse_sensors
+
+    noisy = with_noise(scn, diffusion=0.01, sensor=0.2)
+    pairs: list[tuple[Scenario, Policy]] = []
+    if scn.n_sources >= 2:
+        region = RegionPolicy(parse_sensors("1/2", scn), {0: 1, 1: 0})
+        pairs += [(scn, region), (noisy, region)]
+    return pairs + [(noisy, benchmark_policy(scn)), (noisy, MPC())]
+
+
+def _compile(pairs: list[tuple[Scenario, Policy]]) -> None:
+    """Compile each pair's loop by a two-step rollout."""
+    from .simulate import initial_conditions, rollout
+
+    for world, policy in pairs:
+        rollout(world, policy, initial_conditions(world, 2, 0), steps=2)
+
+
+def _compile_ahead(pairs: list[tuple[Scenario, Policy]]) -> None:
+    """The compile-ahead process: :func:`_compile`, leaving Ctrl-C to the reproduction
+    (which then stops it)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _compile(pairs)
+
+
+@contextmanager
+def _kernels_ahead(scn: Scenario) -> Iterator[BaseProcess | None]:
+    """Where the kernel cache lacks loops the later stages run, one more process compiles
+    them (:func:`_later_rollouts`) while the first stages compile theirs: numba compiles
+    one function at a time in a process, and compiling is most of a first run. A stage
+    that gets there first compiles the loop itself (numba writes its cache atomically); a
+    failure in the process only leaves the stages to compile it. Yields the process (None
+    when every loop is compiled already)."""
+    from .simulate import rollout_compiled
+
+    todo = [pair for pair in _later_rollouts(scn) if not rollout_compiled(*pair)]
+    if not todo:
+        yield None
+        return
+    proc = get_context("spawn").Process(target=_compile_ahead, args=(todo,), daemon=True)
+    proc.start()
+    try:
+        yield proc
+    except BaseException:
+        proc.terminate()  # interrupted or failed: nothing to wait for
+        raise
+    finally:
+        proc.join()
+
+
 def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: bool = False,
                 bar: StageBar | None = None, background: bool = False) -> Reproduction:
     from .report import write_report
@@ -228,7 +289,8 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
         return out
 
     # in the background, every figure is written when the block ends, before the report
-    with figures_in_background() if background else nullcontext():
+    with figures_in_background() if background else nullcontext(), \
+            _kernels_ahead(scn) if background else nullcontext():
         progress.start("ideal and null controllers", "controllers")
         metrics["controllers"], figs = timed("controllers", _controllers_stage, scn, fig_dir,
                                              progress)

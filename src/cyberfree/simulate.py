@@ -8,6 +8,7 @@ million trajectories never allocate a million trajectories' worth of states.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from types import ModuleType
@@ -22,7 +23,8 @@ from .policies import Plan, Policy, mode_actuators
 from .scenario import Scenario
 from .sensors import Comparator, sample_states, sensor_pairs
 
-__all__ = ["rollout_with", "RolloutResult", "rollout", "initial_conditions", "model_kernels"]
+__all__ = ["rollout_with", "RolloutResult", "rollout", "initial_conditions", "model_kernels",
+           "rollout_compiled"]
 
 
 def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
@@ -127,6 +129,26 @@ def model_kernels(scn: Scenario, k: int) -> ModuleType:
     return kernels_for(type(cell), cell.dim, k, scn.n_sources, npar)
 
 
+def _rollout_kernel(scn: Scenario, plan: Plan):
+    """The compiled loop that rolls ``plan`` out in the scenario's world (None: the cell
+    has none of that kind)."""
+    _, npar, _ = model_noise(scn)
+    noisy = npar[0] > 0.0 or npar[1] != 0.0
+    return getattr(model_kernels(scn, np.asarray(plan.acts).shape[1]),
+                   f"rollout_{plan.kind}_{'noisy' if noisy else 'quiet'}", None)
+
+
+def rollout_compiled(scn: Scenario, policy: Policy) -> bool:
+    """Whether the loop :func:`rollout` runs for ``policy`` in the scenario's world is in
+    the on-disk kernel cache already (numba's index for it exists), so a call loads it
+    instead of compiling it. True where it cannot tell (a cache numba lays out otherwise)."""
+    kernel = _rollout_kernel(scn, policy.plan(scn))
+    try:
+        return kernel is None or os.path.exists(kernel._cache._cache_file._index_path)
+    except AttributeError:
+        return True
+
+
 def rollout(
     scn: Scenario,
     policy: Policy | Plan,
@@ -222,9 +244,7 @@ def rollout_with(
     noise = noise_of(scn)
     par, npar, stride = model_noise(scn)
     acts = np.ascontiguousarray(plan.acts)
-    noisy = npar[0] > 0.0 or npar[1] != 0.0
-    kernel = getattr(model_kernels(scn, acts.shape[1]),
-                     f"rollout_{plan.kind}_{'noisy' if noisy else 'quiet'}", None)
+    kernel = _rollout_kernel(scn, plan)
     if kernel is None:
         raise ModelError(f"the SAC-style MPC (rule 'mig') needs the cell's insertion "
                          f"gradient; the {scn.cell_model.kind} cell has no adjoint or jacobian")

@@ -242,7 +242,10 @@ def _compile_ahead(pairs: list[tuple[Scenario, Policy]]) -> None:
     """The compile-ahead process: :func:`_compile`, leaving Ctrl-C to the reproduction
     (which then stops it)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _compile(pairs)
+    try:
+        _compile(pairs)
+    except Exception:  # noqa: BLE001 - the stage that runs the loop says what is wrong
+        pass
 
 
 @contextmanager
@@ -251,11 +254,14 @@ def _kernels_ahead(scn: Scenario) -> Iterator[BaseProcess | None]:
     them (:func:`_later_rollouts`) while the first stages compile theirs: numba compiles
     one function at a time in a process, and compiling is most of a first run. A stage
     that gets there first compiles the loop itself (numba writes its cache atomically); a
-    failure in the process only leaves the stages to compile it. Yields the process (None
-    when every loop is compiled already)."""
+    failure here only leaves the stages to compile it (and to report what is wrong). Yields
+    the process (None when every loop is compiled already)."""
     from .simulate import rollout_compiled
 
-    todo = [pair for pair in _later_rollouts(scn) if not rollout_compiled(*pair)]
+    try:
+        todo = [pair for pair in _later_rollouts(scn) if not rollout_compiled(*pair)]
+    except Exception:  # noqa: BLE001 - a cell these rollouts do not fit: the stages compile
+        todo = []
     if not todo:
         yield None
         return

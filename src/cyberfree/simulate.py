@@ -129,10 +129,9 @@ def model_kernels(scn: Scenario, k: int) -> ModuleType:
     return kernels_for(type(cell), cell.dim, k, scn.n_sources, npar)
 
 
-def _rollout_kernel(scn: Scenario, plan: Plan):
-    """The compiled loop that rolls ``plan`` out in the scenario's world (None: the cell
-    has none of that kind)."""
-    _, npar, _ = model_noise(scn)
+def _rollout_kernel(scn: Scenario, plan: Plan, npar: np.ndarray):
+    """The compiled loop that rolls ``plan`` out in the scenario's world, whose noise
+    parameters are ``npar`` (:func:`model_noise`); None: the cell has none of that kind."""
     noisy = npar[0] > 0.0 or npar[1] != 0.0
     return getattr(model_kernels(scn, np.asarray(plan.acts).shape[1]),
                    f"rollout_{plan.kind}_{'noisy' if noisy else 'quiet'}", None)
@@ -142,7 +141,7 @@ def rollout_compiled(scn: Scenario, policy: Policy) -> bool:
     """Whether the loop :func:`rollout` runs for ``policy`` in the scenario's world is in
     the on-disk kernel cache already (numba's index for it exists), so a call loads it
     instead of compiling it. True where it cannot tell (a cache numba lays out otherwise)."""
-    kernel = _rollout_kernel(scn, policy.plan(scn))
+    kernel = _rollout_kernel(scn, policy.plan(scn), model_noise(scn)[1])
     try:
         return kernel is None or os.path.exists(kernel._cache._cache_file._index_path)
     except AttributeError:
@@ -244,7 +243,7 @@ def rollout_with(
     noise = noise_of(scn)
     par, npar, stride = model_noise(scn)
     acts = np.ascontiguousarray(plan.acts)
-    kernel = _rollout_kernel(scn, plan)
+    kernel = _rollout_kernel(scn, plan, npar)
     if kernel is None:
         raise ModelError(f"the SAC-style MPC (rule 'mig') needs the cell's insertion "
                          f"gradient; the {scn.cell_model.kind} cell has no adjoint or jacobian")

@@ -216,13 +216,13 @@ def _save_steps(scn: Scenario, quick: bool, steps: dict[str, int]) -> None:
 def _later_rollouts(scn: Scenario) -> list[tuple[Scenario, Policy]]:
     """A world and a policy for each rollout loop the later stages run first: the sensors
     stage's region designs, then the noisy world's region, raster and MPC rollouts."""
-    from .bench import benchmark_policy
+    from .bench import BENCH_DIFFUSION, BENCH_SENSOR, benchmark_policy
     from .controllers import MPC
     from .noise import with_noise
     from .policies import RegionPolicy
     from .sensors import parse_sensors
 
-    noisy = with_noise(scn, diffusion=0.01, sensor=0.2)
+    noisy = with_noise(scn, diffusion=BENCH_DIFFUSION, sensor=BENCH_SENSOR)
     pairs: list[tuple[Scenario, Policy]] = []
     if scn.n_sources >= 2:
         region = RegionPolicy(parse_sensors("1/2", scn), {0: 1, 1: 0})

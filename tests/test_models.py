@@ -164,7 +164,7 @@ states = np.array([[1.0, 1.0, 0.3], [2.9, 4.9, 3.0], [2.0, 3.0, 1.5]])
 src = np.array([[1.0, 5.0], [3.0, 5.0], [1.0, 3.0], [3.0, 3.0], [1.0, 1.0], [3.0, 1.0]])
 codes = gk.state_codes(states, np.array([0.02, 0.4, 1.5707963267948966, 0.0, 0.0, 0.9]),
                        src, 1e-6, np.array([[0, 1], [4, 1]], np.int64))
-st = gk.state_codes.stats
+st = gk.state_codes.loop.stats
 print(json.dumps({"file": gk.__file__, "codes": codes.tolist(),
                   "hits": sum(st.cache_hits.values()), "misses": sum(st.cache_misses.values())}))
 """
@@ -205,19 +205,33 @@ def test_kernels_are_generated_once_per_model_and_shape():
     assert "model_step(" in Path(janus.__file__).read_text()
 
 
-def test_a_parallel_loop_passes_its_index_to_a_block_function_as_int64():
-    """Inside a parallel loop numba types the loop index as an unsigned integer, outside as
-    a signed one: passed bare to a block function it compiles that function twice."""
-    import re
+def test_a_compiled_loop_is_compiled_once_whatever_the_seed_and_the_thread_count():
+    """An entry types what it passes its loop the same way every call: a noise key past 2^63
+    (a uint64 where a Python int would be an int64 below it) or one thread instead of two
+    compiles nothing again, and gives the same numbers."""
+    import numba
 
-    text = Path(kernels_for(models.PointCell, 4, 3, 6, 4).__file__).read_text()
-    loops = re.findall(r"for (\w+) in prange\(", text)
-    assert set(loops) >= {"c", "tb"}
-    for v in set(loops):
-        calls = re.findall(r"(?<!def )\b_\w*block\w*\((?:[^()]|\([^()]*\))*\)", text)
-        bare = [c for c in calls if re.search(rf"(?<![\w\[(]){v}\b(?![\]\w])", c)]
-        assert not bare, bare[0][:80]
-    assert "np.int64(c)" in text and "np.int64(tb)" in text
+    from cyberfree.bench import benchmark_policy
+    from cyberfree.noise import with_noise
+    from cyberfree.simulate import model_kernels
+
+    scn = cf.paper_scenario()
+    pol = benchmark_policy(scn)
+    starts = cf.initial_conditions(scn, 130, 3)
+    keys = {}
+    for seed in range(6):  # seed keys on both sides of 2^63
+        noisy = with_noise(scn, diffusion=0.01, seed=seed)
+        keys[seed] = cf.rollout(noisy, pol, starts, steps=20).cost
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        one = cf.rollout(with_noise(scn, diffusion=0.01, seed=0), pol, starts, steps=20).cost
+    finally:
+        numba.set_num_threads(threads)
+    np.testing.assert_array_equal(one, keys[0])
+    assert len({c.tobytes() for c in keys.values()}) == 6
+    loop = model_kernels(scn, 3).rollout_raster_noisy.loop
+    assert len(loop.signatures) == 1, loop.signatures
 
 
 class _OldProtocol(models.JanusSwimmer):

@@ -1,8 +1,9 @@
 """The floor every generated kernel stands on (docs/models.md §2): the lockstep block, the
 fixed chunks, the counter-based normals and the few lane helpers the loops share.
 
-Trajectories advance in lockstep blocks of ``BLOCK`` lanes; ``prange`` runs over
-``N_CHUNKS`` fixed chunks of blocks, so every result is independent of the thread count.
+Trajectories advance in lockstep blocks of ``BLOCK`` lanes over ``N_CHUNKS`` fixed chunks
+of blocks; :func:`in_chunks` runs one contiguous range of chunks per thread through a compiled
+loop that releases the GIL, so every result is independent of the thread count.
 Noise comes from a counter-based generator: the normal pair ``p`` of trajectory ``i`` at step
 ``k`` is a pure function of (noise seed, i, k, p) (a splitmix64 hash of the counter, then
 Box-Muller), so results never depend on the thread count, the block size, how starts are
@@ -13,7 +14,11 @@ polynomials (no libm call), so the lane loops vectorise.
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
+import numba
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
@@ -22,8 +27,8 @@ from numba.extending import intrinsic
 from .vmath import sqrt
 
 __all__ = ["BLOCK", "N_CHUNKS", "PAIRS_PER_STEP", "bin_position", "block_codes",
-           "block_receptor_noise", "fast_log", "goal_outcome", "is_diagonal", "lane_key",
-           "lookup_rows", "normal_pair", "normals", "rest_diagonal", "seed_key"]
+           "block_receptor_noise", "fast_log", "goal_outcome", "in_chunks", "is_diagonal",
+           "lane_key", "lookup_rows", "normal_pair", "normals", "rest_diagonal", "seed_key"]
 
 BLOCK = 64  # lanes in lockstep (64 measured fastest: 16, 32, 128 and 256 are 1-20 % slower)
 N_CHUNKS = 64  # fixed work partition: results never depend on the thread count
@@ -217,3 +222,35 @@ def lookup_rows(nx, ny, grid, prows):
             for q in range(prows.shape[1]):
                 lrow[q, i * ny + j] = prows[a, q]
     return lact, lrow
+
+
+_POOL: tuple[int, int, ThreadPoolExecutor] | None = None  # (process, size, pool)
+
+
+def _pool(size: int) -> ThreadPoolExecutor:
+    """This process's threads for :func:`in_chunks` (a forked child makes its own)."""
+    global _POOL
+    if _POOL is None or _POOL[:2] != (os.getpid(), size):
+        _POOL = (os.getpid(), size, ThreadPoolExecutor(size, thread_name_prefix="cyberfree"))
+    return _POOL[2]
+
+
+def in_chunks(loop: Callable[..., None], total: int, *args: object) -> None:
+    """``loop(lo, hi, *args)`` over ``[0, total)`` in numba's thread count of contiguous
+    ranges at once, the first in this thread. A generated loop releases the GIL and writes
+    only the outputs of its own indices (chunks, tables or states), so the ranges run in
+    parallel and no result depends on how many there are. The loop is compiled as it is,
+    without a parallel wrapper: numba compiles a ``prange`` wrapper of a long loop about
+    as long again (it optimises the loop a second time inside it)."""
+    nt = min(numba.get_num_threads(), total)
+    if nt <= 1:
+        loop(0, total, *args)
+        return
+    cut = [total * j // nt for j in range(nt + 1)]
+    pool = _pool(nt - 1)
+    rest = [pool.submit(loop, cut[j], cut[j + 1], *args) for j in range(1, nt)]
+    try:
+        loop(0, cut[1], *args)
+    finally:
+        for f in rest:
+            f.result()

@@ -143,7 +143,7 @@ def rollout_compiled(scn: Scenario, policy: Policy) -> bool:
     instead of compiling it. True where it cannot tell (a cache numba lays out otherwise)."""
     kernel = _rollout_kernel(scn, policy.plan(scn), model_noise(scn)[1])
     try:
-        return kernel is None or os.path.exists(kernel._cache._cache_file._index_path)
+        return kernel is None or os.path.exists(kernel.loop._cache._cache_file._index_path)
     except AttributeError:
         return True
 

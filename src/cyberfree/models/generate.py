@@ -36,6 +36,9 @@ __all__ = ["MAX_DRAWS", "kernels_for", "pair_stride", "source_text"]
 
 #: most normal draws a model's noise may read per step
 MAX_DRAWS = 8
+#: a compiled loop: a range of chunks (tables, states) of a call, run by
+#: :func:`cyberfree.lanes.in_chunks` in threads at once (it releases the GIL)
+_LOOP = "@njit(cache=True, nogil=True, error_model='numpy')"
 _BOUND: dict[str, tuple] = {}
 
 
@@ -95,6 +98,12 @@ class _Text:
 
     def text(self) -> str:
         return "\n".join(self.lines) + "\n"
+
+    def deeper(self, start: int, levels: int) -> None:
+        """Indent the lines from ``start`` on ``levels`` deeper (a body written at the depth
+        of a function, moved into its loops)."""
+        pad = "    " * levels
+        self.lines[start:] = [pad + line if line else line for line in self.lines[start:]]
 
 
 def _reading_expr(has_reading: bool, st: list[str], u: str = "u", sx: str = "",
@@ -201,15 +210,14 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     scratch = ("S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, mem, "
                "cell, s0, dscr" + (", P, Jp, bJ, bA" if policy == "mpc" else "")
                + (", OR" if policy in ("raster", "region") else ""))
-    t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
-      f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2, penalty,",
-      "        nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside,",
+    t(0, f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2,",
+      "        penalty, nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside,",
       "        rows, prows, cands, hold, goal, Q, P1, hbox, hist, traj, traj_act, mnext,",
       "        nmem, mems, nominal):",
       f'    """{policy} policy in the {"noisy" if noisy else "quiet"} world (see '
       ':func:`cyberfree.simulate.rollout`): blocks of lanes over fixed chunks."""',
       "    n = starts.shape[0]",
-      "    skey = seed_key(nseed)",
+      "    skey = np.uint64(seed_key(nseed))",
       "    diag = rest_diagonal(Q, goal)",
       f"    pt = {_par_tuple('par', npar)}",
       "    cost = np.zeros(n)",
@@ -217,31 +225,29 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "    taken = np.zeros(n, np.int64)",
       "    nblocks = (n + BLOCK - 1) // BLOCK",
       f"    lact, lrow = lookup_rows({_LOOKUP.get(policy, _LOOKUP['none'])}, prows)",
-      "    for c in prange(N_CHUNKS):",
-      "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
-      f"            _block_{name}(b * BLOCK, np.int64(c), {args.replace(' par,', ' pt,')})",
+      f"    in_chunks(_block_{name}, N_CHUNKS, nblocks, {args.replace(' par,', ' pt,')})",
       "    return cost, final, taken", "", "")
-    t(0, "@njit(cache=True, error_model='numpy')",
-      f"def _block_{name}(i0, c, {args}):",
-      '    """One block of lanes from its starts to its costs (a function of its own: the',
-      '    parallel loop stays small, so it compiles fast)."""')
-    _scratch(t, 1, scratch, d, k, nz)
-    t(0, "    n = starts.shape[0]",
-      "    nsrc = src.shape[0]",
-      "    per_traj = oinside.shape[0] > 0",
-      "    do_hist = hist.shape[0] > 0",
-      "    do_traj = traj.shape[0] > 0",
-      f"    reads = {'True' if policy in ('region', 'memory') else 'per_traj'}",
-      "    osame = " + ("per_traj and np.array_equal(osens, sens)"
-                       if policy in ("region", "memory") else "False"),
-      "    do_mems = mems.shape[0] > 0",
-      "    nxm1 = raster.shape[0] - 1.0",
-      "    nym1 = raster.shape[1] - 1.0",
-      "    ny = np.int32(raster.shape[1])",
-      "    direct = nhold == 0  # the looked-up rows (or a lane's inside row) are applied",
-      *[f"    g{q} = goal[{q}]" for q in range(d)],
-      *[f"    Qd{q} = Q[{q}, {q}]" for q in range(d)])
-    body = len(t.lines)
+    t(0, _LOOP, f"def _block_{name}(c0, c1, nblocks, {args}):",
+      '    """Chunks c0..c1 of the blocks of lanes, each block from its starts to its costs."""',
+      "    for c in range(c0, c1):",
+      "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
+      "            i0 = b * BLOCK")
+    _scratch(t, 3, scratch, d, k, nz)
+    t(3, "n = starts.shape[0]",
+      "nsrc = src.shape[0]",
+      "per_traj = oinside.shape[0] > 0",
+      "do_hist = hist.shape[0] > 0",
+      "do_traj = traj.shape[0] > 0",
+      f"reads = {'True' if policy in ('region', 'memory') else 'per_traj'}",
+      "osame = " + ("per_traj and np.array_equal(osens, sens)"
+                    if policy in ("region", "memory") else "False"),
+      "do_mems = mems.shape[0] > 0",
+      "nxm1 = raster.shape[0] - 1.0",
+      "nym1 = raster.shape[1] - 1.0",
+      "ny = np.int32(raster.shape[1])",
+      "direct = nhold == 0  # the looked-up rows (or a lane's inside row) are applied",
+      *[f"g{q} = goal[{q}]" for q in range(d)],
+      *[f"Qd{q} = Q[{q}, {q}]" for q in range(d)])
     t(0, "            m = min(BLOCK, n - i0)",
       "            for lane in range(BLOCK):  # lanes past m copy the first start; dropped",
       "                i = i0 + lane if lane < m else i0",
@@ -365,9 +371,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "    else:",
       f"        cost[i] = Js[lane] + ({_quad('P1', ef, False)})",
       "        taken[i] = steps")
-    # the body was written at the depth of the chunk and block loops: two levels out
-    t.lines[body:] = [line[8:] if line.startswith(" " * 8) else line for line in t.lines[body:]]
-    t(0, "", "")
+    t(0, f"{name}.loop = _block_{name}", "", "")
 
 
 def _inside_codes(t: _Text, indent: int) -> None:
@@ -507,17 +511,23 @@ def _mig(t: _Text, d: int, k: int, npar: int, has_reading: bool, variant: str) -
         t(2, f"nx = model_step({s0}, {row}, par)",
           f"out[mi] = ({' + '.join(f'lam[{q}] * (nx[{q}] - xs[1, {q}])' for q in range(d))}) / dt")
     t(0, "", "")
-    t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
-      f"def mig_batch_{variant}(states, H, dt, eps2, terminal, region, par_array, raster, rbox,",
+    t(0, f"def mig_batch_{variant}(states, H, dt, eps2, terminal, region, par_array, raster, rbox,",
       "                sens, table, src, rows, modes, goal, Q, P1, nominal_fixed):",
       f'    """:func:`_mig_{variant}` for many states at once, shape (n, len(modes))."""',
       f"    par = {_par_tuple('par_array', npar)}",
       "    n = states.shape[0]",
       "    out = np.empty((n, modes.shape[0]))",
-      "    for i in prange(n):",
+      f"    in_chunks(_mig_batch_{variant}, n, states, H, dt, eps2, terminal, region, par, raster,",
+      "              rbox, sens, table, src, rows, modes, goal, Q, P1, nominal_fixed, out)",
+      "    return out", "", "")
+    t(0, _LOOP,
+      f"def _mig_batch_{variant}(i0, i1, states, H, dt, eps2, terminal, region, par, raster, rbox,",
+      "                sens, table, src, rows, modes, goal, Q, P1, nominal_fixed, out):",
+      '    """States i0..i1."""',
+      "    for i in range(i0, i1):",
       f"        _mig_{variant}(states[i], H, dt, eps2, terminal, region, par, raster, rbox, sens,",
       "                 table, src, rows, modes, goal, Q, P1, nominal_fixed, out[i])",
-      "    return out", "", "")
+      f"mig_batch_{variant}.loop = _mig_batch_{variant}", "", "")
 
 
 def _mig_choose(t: _Text, variant: str) -> None:
@@ -539,16 +549,20 @@ def _mig_choose(t: _Text, variant: str) -> None:
 
 def _state_codes(t: _Text, d: int, nsrc: int, npar: int, has_reading: bool) -> None:
     st = [f"states[i0 + lane, {q}]" for q in range(d)]
-    t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
-      "def state_codes(states, par_array, src, eps2, sens):",
+    t(0, "def state_codes(states, par_array, src, eps2, sens):",
       '    """Region code of every state (n, d) under comparators ``sens``, noiseless: each',
       '    source read once per state, a block of states at a time."""',
       f"    par = {_par_tuple('par_array', npar)}",
       "    n = states.shape[0]",
-      "    nsrc = src.shape[0]",
       "    out = np.empty(n, np.int64)",
       "    nblocks = (n + BLOCK - 1) // BLOCK",
-      "    for c in prange(N_CHUNKS):",
+      "    in_chunks(_state_codes, N_CHUNKS, nblocks, states, par, src, eps2, sens, out)",
+      "    return out", "", "")
+    t(0, _LOOP, "def _state_codes(c0, c1, nblocks, states, par, src, eps2, sens, out):",
+      '    """Chunks c0..c1."""',
+      "    n = states.shape[0]",
+      "    nsrc = src.shape[0]",
+      "    for c in range(c0, c1):",
       "        ld = np.empty((nsrc, BLOCK))",
       "        cb = np.empty(BLOCK, np.int64)",
       "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
@@ -558,8 +572,7 @@ def _state_codes(t: _Text, d: int, nsrc: int, npar: int, has_reading: bool) -> N
     t(3, "block_codes(ld, sens, cb)",
       "for lane in range(m):",
       "    out[i0 + lane] = cb[lane]")
-    t(1, "return out")
-    t(0, "", "")
+    t(0, "state_codes.loop = _state_codes", "", "")
 
 def _bins(t: _Text, indent: int) -> None:
     """Count every real lane's position in the flat occupancy histogram: the bins in a
@@ -583,14 +596,12 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
     name = f"score_{'memory' if memory else 'tables'}_{world}"
     block = f"_score_{'memory_' if memory else ''}block_{world}"
     mtab = ", mnext, nmem" if memory else ""  # a Mealy table's next states and their count
-    mrow = ", mnext[tb], nmem" if memory else ""
     st = [f"S[{q}, lane]" for q in range(d)]
     s_lane = _tuple(st)
     row = _tuple([f"R[{j}, lane]" for j in range(k)])
     e = [f"(x{q} - g{q})" for q in range(d)]
     nx = [f"x{q}" for q in range(d)]
-    t(0, "@njit(cache=True, parallel=True, error_model='numpy')",
-      f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, dt, eps2, par_array,",
+    t(0, f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, dt, eps2, par_array,",
       f"        sens, modes{mtab}, {'mbits, ' if memory else ''}direct, node_keys, node_vals, "
       "node_shift, n_slots, src, prows,",
       "        goal, Q, P1, hbox, gx, gy):",
@@ -608,7 +619,7 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "    n_nodes = modes.shape[1] // nmem - 1" if memory else "    n_nodes = modes.shape[1] - 1",
       "    k_bits = sens.shape[0] + mbits" if memory else "    k_bits = sens.shape[0]",
       "    pair_shift = 64 - int(np.log2(n_slots))",
-      "    skey = seed_key(nseed)",
+      "    skey = np.uint64(seed_key(nseed))",
       "    diag = rest_diagonal(Q, goal)",
       "    cost = np.empty((n_tab, n))",
       f"    final = np.empty((n_tab, n, {d}))",
@@ -617,25 +628,31 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "    pair_counts = np.zeros((n_tab, n_slots), np.int64)",
       "    full = np.zeros(n_tab, np.bool_)",
       "    nblocks = (n + BLOCK - 1) // BLOCK",
-      "    for tb in prange(n_tab):",
-      "        tdir = np.zeros(BLOCK, np.int64)" if memory else
-      "        tdir = modes[tb][direct]  # code → mode in one gather where codes index directly",
-      "        for b in range(nblocks):",
-      f"            full[tb] |= {block}(",
-      "                tdir, b * BLOCK, np.int64(tb),",
-      "                starts, nidx, skey, sensor, draws, stride, steps, dt, eps2, pt, sens,",
-      f"                modes[tb]{mrow}, direct, node_keys, node_vals, "
-      "node_shift, n_nodes, k_bits,",
-      "                pair_shift, src, prows, goal, Q, P1, diag, hbox, hist[tb].reshape(-1),",
-      "                gy, pair_keys[tb], pair_counts[tb], cost[tb], final[tb])",
+      f"    in_chunks({block}, n_tab, nblocks, starts, nidx, skey, sensor, draws, stride, steps,",
+      f"              dt, eps2, pt, sens, modes{mtab}, direct, node_keys, node_vals, node_shift,",
+      "              n_nodes, k_bits, pair_shift, src, prows, goal, Q, P1, diag, hbox, hist, gy,",
+      "              pair_keys, pair_counts, cost, final, full)",
       "    return cost, final, hist, pair_keys, pair_counts, full", "", "")
-    t(0, "@njit(cache=True, error_model='numpy')",
-      f"def {block}(tdir, i0, tb,",
-      "                 starts, nidx, skey, sensor, draws, stride, steps, dt, eps2, par, sens,",
-      f"                 table{mtab}, direct, node_keys, node_vals, node_shift, n_nodes, k_bits,",
-      "                 pair_shift, src, prows, goal, Q, P1, diag, hbox, hist, gy, pkeys,",
-      "                 pcounts, cost, final):",
-      '    """One block of lanes of one table; True when its transition slots ran out."""')
+    t(0, _LOOP,
+      f"def {block}(t0, t1, nblocks, starts, nidx, skey, sensor, draws, stride, steps, dt, eps2,",
+      f"        par, sens, modes{', mnexts, nmem' if memory else ''}, direct, node_keys,",
+      "        node_vals, node_shift, n_nodes, k_bits, pair_shift, src, prows, goal, Q, P1, diag,",
+      "        hbox, hists, gy, pair_keys, pair_counts, costs, finals, fulls):",
+      '    """Tables t0..t1, block by block; ``fulls[tb]`` True when its transition slots ran',
+      '    out."""',
+      "    for tb in range(t0, t1):",
+      "        table = modes[tb]",
+      *(["        mnext = mnexts[tb]"] if memory else []),
+      "        tdir = np.zeros(BLOCK, np.int64)" if memory else
+      "        tdir = table[direct]  # code → mode in one gather where codes index directly",
+      "        hist = hists[tb].reshape(-1)",
+      "        pkeys = pair_keys[tb]",
+      "        pcounts = pair_counts[tb]",
+      "        cost = costs[tb]",
+      "        final = finals[tb]",
+      "        for b in range(nblocks):",
+      "            i0 = b * BLOCK")
+    start = len(t.lines)
     _scratch(t, 1, "S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb"
              + (", mem" if memory else ""), d, k, nz)
     t(0, "    n = starts.shape[0]",
@@ -736,9 +753,10 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "    if run[lane] > 0:",
       "        full |= not count_pairs(pkeys, pcounts, (p << k_bits) | p, run[lane], pair_shift)",
       f"    cost[i0 + lane] = Js[lane] + ({_quad('P1', ef, False)})",
-      *[f"    final[i0 + lane, {q}] = S[{q}, lane]" for q in range(d)],
-      "return full")
-    t(0, "", "")
+      *[f"    final[i0 + lane, {q}] = S[{q}, lane]" for q in range(d)])
+    t.deeper(start, 2)  # the body of one block, inside the table and block loops
+    t(3, "fulls[tb] |= full")
+    t(0, f"{name}.loop = {block}", "", "")
 
 
 _HEADER = '''"""Kernels generated for {model} (d = {d}, row width {k}, {nz} draws per step,
@@ -747,10 +765,10 @@ _HEADER = '''"""Kernels generated for {model} (d = {d}, row width {k}, {nz} draw
 caches the compiled loops beside this file."""
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from cyberfree.lanes import BLOCK, N_CHUNKS, bin_position, block_codes, block_receptor_noise
-from cyberfree.lanes import fast_log, goal_outcome, lane_key, lookup_rows, normal_pair
+from cyberfree.lanes import fast_log, goal_outcome, in_chunks, lane_key, lookup_rows, normal_pair
 from cyberfree.lanes import rest_diagonal, seed_key
 from cyberfree.models.generate import _binding
 from cyberfree.code_index import add_pairs as count_pairs, node_of
@@ -917,24 +935,25 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise:
     args = ("states, nidx, kstep, move, skey, sensor, draws, stride, steps, dt, eps2, par, "
             "sens, src, prows, goal, Q, P1, diag, modes, cost, codes")
     head = [f"    pt = {_par_tuple('par', npar)}", "    n = states.shape[0]",
-            "    skey = seed_key(nseed)", "    diag = rest_diagonal(Q, goal)",
+            "    skey = np.uint64(seed_key(nseed))", "    diag = rest_diagonal(Q, goal)",
             "    cost = np.zeros(n)", "    codes = np.empty(n, np.int64)",
             "    nblocks = (n + BLOCK - 1) // BLOCK"]
     sig = ("(states, nidx, kstep, move, nseed, sensor, draws, stride, steps, dt, eps2, par, "
            "sens, src, prows, goal, Q, P1, modes)")
-    call = f"_block_advance(b * BLOCK, {args.replace(' par,', ' pt,')})"
-    t(0, "@njit(cache=True, parallel=True, error_model='numpy')", f"def advance{sig}:",
+    call = f"N_CHUNKS, nblocks, {args.replace(' par,', ' pt,')})"
+    t(0, f"def advance{sig}:",
       '    """Lanes (n, d) one step each, in place; returns (stage costs, codes): blocks of',
       '    lanes over fixed chunks."""', *head,
-      "    for c in prange(N_CHUNKS):",
+      f"    in_chunks(_block_advance, {call}", "    return cost, codes", "", "")
+    t(0, f"def advance_serial{sig}:",
+      '    """:func:`advance` in this thread (a few lanes: no hand-over to others)."""', *head,
+      f"    _block_advance(0, {call}", "    return cost, codes", "", "")
+    t(0, _LOOP, f"def _block_advance(c0, c1, nblocks, {args}):",
+      '    """Chunks c0..c1 of the blocks of lanes one step (or, not moving, their readings)."""',
+      "    for c in range(c0, c1):",
       "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
-      f"            {call}", "    return cost, codes", "", "")
-    t(0, "@njit(cache=True, error_model='numpy')", f"def advance_serial{sig}:",
-      '    """:func:`advance` in one thread (a few lanes: no thread start-up)."""', *head,
-      "    for b in range(nblocks):", f"        {call}",
-      "    return cost, codes", "", "")
-    t(0, "@njit(cache=True, error_model='numpy')", f"def _block_advance(i0, {args}):",
-      '    """One block of lanes one step (or, not moving, its readings)."""')
+      "            i0 = b * BLOCK")
+    start = len(t.lines)
     _scratch(t, 1, "S, R, Z, Js, ld, cb, keys, ctrs", d, k, nz)
     t(0, "    n = states.shape[0]", "    nsrc = src.shape[0]",
       *[f"    g{q} = goal[{q}]" for q in range(d)],
@@ -983,7 +1002,8 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise:
       "            ld[2 * p, lane] -= sensor * z0",
       "            ld[2 * p + 1, lane] -= sensor * z1",
       "block_codes(ld, sens, cb)", "for lane in range(m):", "    codes[i0 + lane] = cb[lane]")
-    t(0, "", "")
+    t.deeper(start, 2)
+    t(0, "advance.loop = advance_serial.loop = _block_advance", "", "")
 
 
 def _lanes_text(cls: type[CellModel], d: int, k: int, nsrc: int, npar: int) -> str:

@@ -7,7 +7,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy import ndimage
 
 from .cache import cache_dir
 from .policies import (
@@ -96,6 +95,8 @@ def transition_entropy(labels: np.ndarray, n_nodes: int | None = None) -> GraphE
 
 def raster_components(modes: np.ndarray) -> tuple[np.ndarray, int]:
     """Label the maximal 4-connected areas of equal mode of a raster (docs/method.md §5.1)."""
+    from scipy import ndimage  # here: importing it costs every process half a second
+
     labels = np.zeros(modes.shape, np.int64)
     total = 0
     for m in np.unique(modes):

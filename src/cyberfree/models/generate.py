@@ -39,6 +39,14 @@ MAX_DRAWS = 8
 #: a compiled loop: a range of chunks (tables, states) of a call, run by
 #: :func:`cyberfree.lanes.in_chunks` in threads at once (it releases the GIL)
 _LOOP = "@njit(cache=True, nogil=True, error_model='numpy')"
+#: what a loop derives from its arguments before its first block (once per range of chunks):
+#: the noise key and whether the stage cost takes its diagonal form
+_DERIVED = ("    skey = seed_key(nseed)", "    diag = rest_diagonal(Q, goal)")
+#: a loop's chunks c0..c1 and, in each, its blocks of lanes from lane i0
+_CHUNK_BLOCKS = (
+    "    for c in range(c0, c1):",
+    "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
+    "            i0 = b * BLOCK")
 _BOUND: dict[str, tuple] = {}
 
 
@@ -203,9 +211,9 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     noisy world."""
     name = f"rollout_{policy}_{'noisy' if noisy else 'quiet'}"
     st = [f"S[{q}, lane]" for q in range(d)]
-    args = ("starts, nidx, skey, sensor, draws, stride, steps, goalmode, delta2, penalty, "
+    args = ("starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2, penalty, "
             "nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside, rows, "
-            "prows, cands, hold, goal, Q, P1, diag, hbox, hist, traj, traj_act, cost, "
+            "prows, cands, hold, goal, Q, P1, hbox, hist, traj, traj_act, cost, "
             "final, taken, mnext, nmem, mems, nominal, lact, lrow")
     scratch = ("S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, mem, "
                "cell, s0, dscr" + (", P, Jp, bJ, bA" if policy == "mpc" else "")
@@ -217,8 +225,6 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       f'    """{policy} policy in the {"noisy" if noisy else "quiet"} world (see '
       ':func:`cyberfree.simulate.rollout`): blocks of lanes over fixed chunks."""',
       "    n = starts.shape[0]",
-      "    skey = np.uint64(seed_key(nseed))",
-      "    diag = rest_diagonal(Q, goal)",
       f"    pt = {_par_tuple('par', npar)}",
       "    cost = np.zeros(n)",
       f"    final = np.empty((n, {d}))",
@@ -229,9 +235,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "    return cost, final, taken", "", "")
     t(0, _LOOP, f"def _block_{name}(c0, c1, nblocks, {args}):",
       '    """Chunks c0..c1 of the blocks of lanes, each block from its starts to its costs."""',
-      "    for c in range(c0, c1):",
-      "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
-      "            i0 = b * BLOCK")
+      *_DERIVED, *_CHUNK_BLOCKS)
     _scratch(t, 3, scratch, d, k, nz)
     t(3, "n = starts.shape[0]",
       "nsrc = src.shape[0]",
@@ -619,8 +623,6 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "    n_nodes = modes.shape[1] // nmem - 1" if memory else "    n_nodes = modes.shape[1] - 1",
       "    k_bits = sens.shape[0] + mbits" if memory else "    k_bits = sens.shape[0]",
       "    pair_shift = 64 - int(np.log2(n_slots))",
-      "    skey = np.uint64(seed_key(nseed))",
-      "    diag = rest_diagonal(Q, goal)",
       "    cost = np.empty((n_tab, n))",
       f"    final = np.empty((n_tab, n, {d}))",
       "    hist = np.zeros((n_tab, gx, gy), np.int64)",
@@ -628,18 +630,18 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "    pair_counts = np.zeros((n_tab, n_slots), np.int64)",
       "    full = np.zeros(n_tab, np.bool_)",
       "    nblocks = (n + BLOCK - 1) // BLOCK",
-      f"    in_chunks({block}, n_tab, nblocks, starts, nidx, skey, sensor, draws, stride, steps,",
+      f"    in_chunks({block}, n_tab, nblocks, starts, nidx, nseed, sensor, draws, stride, steps,",
       f"              dt, eps2, pt, sens, modes{mtab}, direct, node_keys, node_vals, node_shift,",
-      "              n_nodes, k_bits, pair_shift, src, prows, goal, Q, P1, diag, hbox, hist, gy,",
+      "              n_nodes, k_bits, pair_shift, src, prows, goal, Q, P1, hbox, hist, gy,",
       "              pair_keys, pair_counts, cost, final, full)",
       "    return cost, final, hist, pair_keys, pair_counts, full", "", "")
     t(0, _LOOP,
-      f"def {block}(t0, t1, nblocks, starts, nidx, skey, sensor, draws, stride, steps, dt, eps2,",
-      f"        par, sens, modes{', mnexts, nmem' if memory else ''}, direct, node_keys,",
-      "        node_vals, node_shift, n_nodes, k_bits, pair_shift, src, prows, goal, Q, P1, diag,",
+      f"def {block}(t0, t1, nblocks, starts, nidx, nseed, sensor, draws, stride, steps, dt,",
+      f"        eps2, par, sens, modes{', mnexts, nmem' if memory else ''}, direct, node_keys,",
+      "        node_vals, node_shift, n_nodes, k_bits, pair_shift, src, prows, goal, Q, P1,",
       "        hbox, hists, gy, pair_keys, pair_counts, costs, finals, fulls):",
       '    """Tables t0..t1, block by block; ``fulls[tb]`` True when its transition slots ran',
-      '    out."""',
+      '    out."""', *_DERIVED,
       "    for tb in range(t0, t1):",
       "        table = modes[tb]",
       *(["        mnext = mnexts[tb]"] if memory else []),
@@ -932,10 +934,9 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise:
     too (no draws: what the noise adds is exactly 0.0), so a model compiles one function."""
     st = [f"S[{q}, lane]" for q in range(d)]
     s_lane = _tuple(st)
-    args = ("states, nidx, kstep, move, skey, sensor, draws, stride, steps, dt, eps2, par, "
-            "sens, src, prows, goal, Q, P1, diag, modes, cost, codes")
+    args = ("states, nidx, kstep, move, nseed, sensor, draws, stride, steps, dt, eps2, par, "
+            "sens, src, prows, goal, Q, P1, modes, cost, codes")
     head = [f"    pt = {_par_tuple('par', npar)}", "    n = states.shape[0]",
-            "    skey = np.uint64(seed_key(nseed))", "    diag = rest_diagonal(Q, goal)",
             "    cost = np.zeros(n)", "    codes = np.empty(n, np.int64)",
             "    nblocks = (n + BLOCK - 1) // BLOCK"]
     sig = ("(states, nidx, kstep, move, nseed, sensor, draws, stride, steps, dt, eps2, par, "
@@ -950,9 +951,7 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise:
       f"    _block_advance(0, {call}", "    return cost, codes", "", "")
     t(0, _LOOP, f"def _block_advance(c0, c1, nblocks, {args}):",
       '    """Chunks c0..c1 of the blocks of lanes one step (or, not moving, their readings)."""',
-      "    for c in range(c0, c1):",
-      "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
-      "            i0 = b * BLOCK")
+      *_DERIVED, *_CHUNK_BLOCKS)
     start = len(t.lines)
     _scratch(t, 1, "S, R, Z, Js, ld, cb, keys, ctrs", d, k, nz)
     t(0, "    n = states.shape[0]", "    nsrc = src.shape[0]",

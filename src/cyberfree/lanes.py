@@ -228,9 +228,12 @@ _POOL: tuple[int, int, ThreadPoolExecutor] | None = None  # (process, size, pool
 
 
 def _pool(size: int) -> ThreadPoolExecutor:
-    """This process's threads for :func:`in_chunks` (a forked child makes its own)."""
+    """This process's threads for :func:`in_chunks` (a forked child makes its own; another
+    thread count replaces them, the old ones ending when idle)."""
     global _POOL
     if _POOL is None or _POOL[:2] != (os.getpid(), size):
+        if _POOL is not None and _POOL[0] == os.getpid():
+            _POOL[2].shutdown(wait=False)
         _POOL = (os.getpid(), size, ThreadPoolExecutor(size, thread_name_prefix="cyberfree"))
     return _POOL[2]
 

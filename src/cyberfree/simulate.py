@@ -130,8 +130,9 @@ def model_kernels(scn: Scenario, k: int) -> ModuleType:
 
 
 def _rollout_kernel(scn: Scenario, plan: Plan, npar: np.ndarray):
-    """The compiled loop that rolls ``plan`` out in the scenario's world, whose noise
-    parameters are ``npar`` (:func:`model_noise`); None: the cell has none of that kind."""
+    """The generated entry that rolls ``plan`` out in the scenario's world, whose noise
+    parameters are ``npar`` (:func:`model_noise`; its compiled loop is ``.loop``); None:
+    the cell has none of that kind."""
     noisy = npar[0] > 0.0 or npar[1] != 0.0
     return getattr(model_kernels(scn, np.asarray(plan.acts).shape[1]),
                    f"rollout_{plan.kind}_{'noisy' if noisy else 'quiet'}", None)

@@ -1,5 +1,9 @@
 """Shared figures are drawn from results and written as PNG and SVG."""
 
+import io
+import re
+import struct
+
 import numpy as np
 
 import cyberfree as cf
@@ -54,3 +58,32 @@ def test_figures_in_background_are_the_figures_drawn_here(tmp_path, scn):
 
 def _titled(scn, pol, _lock):
     return plot_policy_map(scn, pol, title="map")
+
+
+def test_a_saved_raster_is_matplotlibs_tight_crop_to_the_byte(tmp_path, scn):
+    """The crop is laid out once for every format; the PNG is still the file
+    ``savefig(bbox_inches="tight")`` writes, for a figure whose title and legend reach
+    past its axes."""
+    import matplotlib.pyplot as plt
+
+    pol = cf.RasterPolicy(np.array([[1, 2], [3, 4], [5, 6]]), scn.bounds)
+
+    def drawn():
+        fig, axes = plt.subplots(1, 2, figsize=(5, 3))
+        plot_policy_map(scn, pol, ax=axes[0], title="map")
+        axes[1].plot([0, 1], [1, 0], label="a line with a long label")
+        axes[1].legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
+        fig.suptitle("a title above every axes", y=1.08)
+        fig.tight_layout()
+        return fig
+
+    ref = io.BytesIO()
+    fig = drawn()
+    fig.savefig(ref, format="png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    png, svg = save_figure(drawn(), tmp_path / "crop", dpi=90)
+    assert png.read_bytes() == ref.getvalue()
+    # the vector file has the same crop: its width in points is the raster's in pixels
+    width_px = struct.unpack(">I", png.read_bytes()[16:20])[0]
+    width_pt = float(re.search(rb'width="([0-9.]+)pt"', svg.read_bytes()).group(1))
+    assert abs(width_pt / 72 - width_px / 90) < 2 / 90

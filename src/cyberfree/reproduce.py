@@ -32,6 +32,11 @@ __all__ = ["OutputDirError", "Reproduction", "run_reproduction", "MARKER"]
 MARKER = ".cyberfree-reproduction"
 #: rollouts per policy and noise level of the noisy-world section (a time budget)
 NOISE_ROLLOUTS = 300
+#: what the figures are built from (plot functions and their inputs' classes): the
+#: background writers' fork server imports these once for both writers
+_FIGURE_MODULES = ("cyberfree.figures.actuation", "cyberfree.figures.sensing",
+                   "cyberfree.figures.sensors", "cyberfree.robust", "cyberfree.hardware",
+                   "cyberfree.synthesis.line_search", "cyberfree.synthesis.chattering")
 
 
 class OutputDirError(ValueError):
@@ -295,7 +300,7 @@ def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: b
         return out
 
     # in the background, every figure is written when the block ends, before the report
-    with figures_in_background() if background else nullcontext(), \
+    with figures_in_background(preload=_FIGURE_MODULES) if background else nullcontext(), \
             _kernels_ahead(scn) if background else nullcontext():
         progress.start("ideal and null controllers", "controllers")
         metrics["controllers"], figs = timed("controllers", _controllers_stage, scn, fig_dir,

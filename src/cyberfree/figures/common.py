@@ -6,6 +6,7 @@ the ``Figure``. Nothing simulates. Saving goes through :func:`save_figure` (atom
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import pickle
 import signal
@@ -13,7 +14,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager, suppress
 from contextvars import ContextVar
-from multiprocessing import get_context
+from multiprocessing import forkserver, get_context
 from pathlib import Path
 from typing import Any
 
@@ -183,17 +184,33 @@ def _start_writer() -> None:
         os.nice(19)
 
 
+def _writer_context(preload: Sequence[str]):
+    """Where the platform has a fork server: one that has imported ``preload`` once, so
+    each writer is forked ready instead of importing matplotlib and the plot modules itself
+    (about 2 s of CPU a writer, taken from the stages); spawn elsewhere. The server is
+    started here, before the first figure, so that its imports are done by then."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return get_context("spawn")
+    ctx = get_context("forkserver")
+    ctx.set_forkserver_preload(list(preload))
+    forkserver.ensure_running()
+    return ctx
+
+
 @contextmanager
-def figures_in_background(workers: int = 2) -> Iterator[None]:
+def figures_in_background(workers: int = 2, *,
+                          preload: Sequence[str] = ("cyberfree.figures",)) -> Iterator[None]:
     """Within the block, :func:`save_figure` and :func:`save_plot` hand each figure to
     ``workers`` processes, which draw and write it while the caller computes on; on leaving,
     every figure is written (a failed write raises here). Drawing is most of a figure's
     cost, and it is serial: with two workers the figures left when the caller is done are
-    drawn two at a time. The workers are spawned, so they import the caller's main module:
-    a script calling this needs ``if __name__ == "__main__":`` (as for any spawned process)."""
+    drawn two at a time. ``preload``: the modules the plot functions live in, imported once
+    by the fork server the writers start from (:func:`_writer_context`). The writers
+    import the caller's main module, as spawned processes do: a script calling this needs
+    ``if __name__ == "__main__":``."""
     if workers < 1:
         raise ValueError(f"workers must be at least 1; got {workers}")
-    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+    pool = ProcessPoolExecutor(workers, mp_context=_writer_context(preload),
                                initializer=_start_writer)
     pending: list[Future] = []
     token = _WRITER.set((pool, pending))
@@ -206,12 +223,28 @@ def figures_in_background(workers: int = 2) -> Iterator[None]:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+def _tight_box(fig: Figure, dpi: float):
+    """The box ``fig.savefig(..., dpi=dpi, bbox_inches="tight")`` crops to (padded, in
+    inches), laid out once: saved with it, a raster is the same file to the byte, and every
+    further format skips the layout pass savefig would run again for it."""
+    old = fig.dpi
+    fig.dpi = dpi
+    try:
+        fig.draw_without_rendering()
+        box = fig.get_tightbbox()
+    finally:
+        fig.dpi = old
+    pad = matplotlib.rcParams["savefig.pad_inches"]
+    return box.padded(pad, pad)
+
+
 def _write(fig, base: Path, formats: Sequence[str], dpi: int) -> list[Path]:
     out = []
+    box = _tight_box(fig, dpi)
     for fmt in formats:
         target = base.with_suffix(f".{fmt}")
         with atomic_path(target) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches="tight")
+            fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches=box)
         out.append(target)
     plt.close(fig)
     return out

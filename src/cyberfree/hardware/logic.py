@@ -552,11 +552,24 @@ def _sop_over_support(
     off_p = {tuple(_project(c, support)) for c in off}
     if on_p & off_p:
         raise ValueError("support does not separate on-set from off-set")
-    dc = [list(b) for b in itertools.product((0, 1), repeat=k) if b not in on_p and b not in off_p]
     syms = [symbols[i] for i in support]
-    expr = SOPform(syms, [list(b) for b in sorted(on_p)], dc)
+    key = (tuple(s.name for s in syms), frozenset(on_p), frozenset(off_p))
+    expr = _SOP.get(key)
+    if expr is None:
+        dc = [list(b) for b in itertools.product((0, 1), repeat=k)
+              if b not in on_p and b not in off_p]
+        expr = SOPform(syms, [list(b) for b in sorted(on_p)], dc)
+        while len(_SOP) >= _MINIMISED_KEPT:
+            _SOP.pop(next(iter(_SOP)))
+        _SOP[key] = expr
     index = {s: i for s, i in zip(syms, support, strict=True)}
     return _products_from_expr(expr, index)
+
+
+#: SOPform's cover by variables and projected on- and off-set, as computed in this process:
+#: the same sensors' actuators minimised for two stages (the sensors stage's design and the
+#: noisy world's rebuilt one) or over the same support twice cost it once
+_SOP: dict[tuple, sympy.Basic] = {}
 
 
 def _cost(products: Sequence[Product]) -> tuple[int, int]:

@@ -14,18 +14,12 @@ from multiprocessing.process import BaseProcess
 from pathlib import Path
 
 from .api import controller_policy
-from .figures import (
-    figure_formats,
-    figures_in_background,
-    plot_policy_map,
-    plot_trajectories,
-    save_plot,
-)
 from .interrupt import Interrupted, sigint_ignored
 from .io import write_json
 from .metrics import evaluate, ideal_evaluation, ideal_reference
 from .policies import Policy
 from .scenario import Scenario
+from .workers import ready_context
 
 __all__ = ["OutputDirError", "Reproduction", "run_reproduction", "MARKER"]
 
@@ -115,6 +109,10 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     """
     out = Path(out)
     _check_out(out)
+    if background_figures and not quick:  # the writers' server imports while this does
+        ready_context(_FIGURE_MODULES)
+    from .figures import figure_formats  # matplotlib: after the server has started
+
     scn = _seeded(scn, seed, quick)
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
@@ -283,6 +281,7 @@ def _kernels_ahead(scn: Scenario) -> Iterator[BaseProcess | None]:
 
 def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: bool = False,
                 bar: StageBar | None = None, background: bool = False) -> Reproduction:
+    from .figures import figures_in_background
     from .report import write_report
     from .report.comparison import paper_comparison
     from .stages import actuation_first, sensing_first, sensors
@@ -373,6 +372,8 @@ def _controllers_stage(scn: Scenario, fig_dir: Path, progress: Callable[[str], N
                        ) -> tuple[dict, dict[str, list[Path]]]:
     """The ideal controllers (each its own reference), the SAC-style MPC and the null policy
     (both against the discrete MPC)."""
+    from .figures import plot_policy_map, plot_trajectories, save_plot
+
     evs = []
     for name in ("mpc", "mpc-continuous"):
         progress(f"{name}: {scn.montecarlo.n_eval} rollouts")

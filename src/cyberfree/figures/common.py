@@ -6,7 +6,6 @@ the ``Figure``. Nothing simulates. Saving goes through :func:`save_figure` (atom
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import pickle
 import signal
@@ -14,7 +13,6 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager, suppress
 from contextvars import ContextVar
-from multiprocessing import forkserver, get_context
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +30,7 @@ from ..io import atomic_path  # noqa: E402
 from ..metrics import fsm_nodes, transition_counts  # noqa: E402
 from ..policies import Policy  # noqa: E402
 from ..scenario import Scenario  # noqa: E402
+from ..workers import ready_context  # noqa: E402
 
 #: σ0 light grey, σ1..σ6 distinct hues; used by every figure and by the hardware diagrams
 MODE_COLORS: dict[int, str] = {
@@ -184,19 +183,6 @@ def _start_writer() -> None:
         os.nice(19)
 
 
-def _writer_context(preload: Sequence[str]):
-    """Where the platform has a fork server: one that has imported ``preload`` once, so
-    each writer is forked ready instead of importing matplotlib and the plot modules itself
-    (about 2 s of CPU a writer, taken from the stages); spawn elsewhere. The server is
-    started here, before the first figure, so that its imports are done by then."""
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return get_context("spawn")
-    ctx = get_context("forkserver")
-    ctx.set_forkserver_preload(list(preload))
-    forkserver.ensure_running()
-    return ctx
-
-
 @contextmanager
 def figures_in_background(workers: int = 2, *,
                           preload: Sequence[str] = ("cyberfree.figures",)) -> Iterator[None]:
@@ -205,12 +191,12 @@ def figures_in_background(workers: int = 2, *,
     every figure is written (a failed write raises here). Drawing is most of a figure's
     cost, and it is serial: with two workers the figures left when the caller is done are
     drawn two at a time. ``preload``: the modules the plot functions live in, imported once
-    by the fork server the writers start from (:func:`_writer_context`). The writers
-    import the caller's main module, as spawned processes do: a script calling this needs
-    ``if __name__ == "__main__":``."""
+    by the fork server the writers start from (:func:`~cyberfree.workers.ready_context`).
+    The writers import the caller's main module, as spawned processes do: a script calling
+    this needs ``if __name__ == "__main__":``."""
     if workers < 1:
         raise ValueError(f"workers must be at least 1; got {workers}")
-    pool = ProcessPoolExecutor(workers, mp_context=_writer_context(preload),
+    pool = ProcessPoolExecutor(workers, mp_context=ready_context(preload),
                                initializer=_start_writer)
     pending: list[Future] = []
     token = _WRITER.set((pool, pending))

@@ -25,6 +25,7 @@ import networkx as nx  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.transforms import Bbox  # noqa: E402
 
 from ..io import atomic_path  # noqa: E402
 from ..metrics import fsm_nodes, transition_counts  # noqa: E402
@@ -209,7 +210,7 @@ def figures_in_background(workers: int = 2, *,
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _tight_box(fig: Figure, dpi: float):
+def _tight_box(fig: Figure, dpi: float) -> Bbox:
     """The box ``fig.savefig(..., dpi=dpi, bbox_inches="tight")`` crops to (padded, in
     inches), laid out once: saved with it, a raster is the same file to the byte, and every
     further format skips the layout pass savefig would run again for it."""

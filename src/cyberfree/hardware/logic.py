@@ -558,10 +558,7 @@ def _sop_over_support(
     if expr is None:
         dc = [list(b) for b in itertools.product((0, 1), repeat=k)
               if b not in on_p and b not in off_p]
-        expr = SOPform(syms, [list(b) for b in sorted(on_p)], dc)
-        while len(_SOP) >= _MINIMISED_KEPT:
-            _SOP.pop(next(iter(_SOP)))
-        _SOP[key] = expr
+        expr = _keep(_SOP, key, SOPform(syms, [list(b) for b in sorted(on_p)], dc))
     index = {s: i for s, i in zip(syms, support, strict=True)}
     return _products_from_expr(expr, index)
 
@@ -742,16 +739,22 @@ def minimise(
         state.append(NextStateLogic(j, bit.terms, bit.support))
     design = LogicDesign(truth, actuators, next_state=tuple(state))
     check(design)
-    while len(_MINIMISED) >= _MINIMISED_KEPT:
-        _MINIMISED.pop(next(iter(_MINIMISED)))
-    _MINIMISED[key] = design
-    return design
+    return _keep(_MINIMISED, key, design)
 
 
 #: the designs :func:`minimise` built in this process, by truth table and options: a
 #: design scored in one stage and rebuilt in another (the noisy world's) is minimised once
 _MINIMISED: dict[tuple, LogicDesign] = {}
 _MINIMISED_KEPT = 256
+
+
+def _keep(store: dict, key: tuple, value: Any) -> Any:
+    """``value`` kept in ``store`` under ``key``, the oldest entry dropped past
+    :data:`_MINIMISED_KEPT`; returns ``value``."""
+    while len(store) >= _MINIMISED_KEPT:
+        store.pop(next(iter(store)))
+    store[key] = value
+    return value
 
 
 def evaluate_logic(design: LogicDesign, codes: np.ndarray) -> np.ndarray:

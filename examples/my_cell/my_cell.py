@@ -11,7 +11,7 @@ from cyberfree.models import CellModel, ModelParams
 from cyberfree.vmath import sqrt
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def crawl_step(s, row, par):
     """par = (dt, speed, σ, x1, y1, x2, y2, ...); row j = 1: crawl toward source j (one
     actuator on at a time), at most onto it."""
@@ -25,13 +25,13 @@ def crawl_step(s, row, par):
     return x + f * dx, y + f * dy
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def crawl_noise(s, par, z):
     """Diffusion: σ·(ξx, ξy)."""
     return par[2] * z[0], par[2] * z[1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def crawl_jacobian(s, row, par):
     """∂step/∂s: a step of length k = dt·speed along d/r has ∂/∂s = −(k/r)·I + (k/r³)·d dᵀ;
     a step that lands on the source has ∂/∂s = −I."""

@@ -19,12 +19,12 @@ DIRECT_SENSORS = 16
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: spreads bit-mask keys
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _slot(key, shift):
     return np.int64((np.uint64(key) * _GOLDEN) >> np.uint64(shift))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def add_pairs(keys, counts, key, amount, shift):
     """Add ``amount`` to ``key``'s count in open-addressing slots; False when they are full."""
     cap = keys.shape[0]
@@ -41,7 +41,7 @@ def add_pairs(keys, counts, key, amount, shift):
     return False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def node_of(code, direct, node_keys, node_vals, shift, n_nodes):
     """Region index of a code, or ``n_nodes`` for a code that is no region of D."""
     if direct.shape[0] > 0:

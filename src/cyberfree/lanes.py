@@ -65,7 +65,7 @@ def _as_bits(typingctx, x):
     return types.uint64(types.float64), codegen
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _mix(z):
     """splitmix64's finaliser: a bijection of uint64 that scrambles every bit."""
     z = (z ^ (z >> np.uint64(30))) * _M1
@@ -73,19 +73,19 @@ def _mix(z):
     return z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def seed_key(seed):
     """The generator's key of a noise seed."""
     return _mix(np.uint64(seed) ^ _SALT)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def lane_key(skey, index):
     """The key of trajectory ``index`` (its global start index)."""
     return _mix(skey + np.uint64(index) * _GOLDEN)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def fast_log(v):
     """Natural log of a positive normal float64 (within 3e-8): exponent from the bits,
     mantissa by the atanh series around 1 (|s| < 0.172, four terms)."""
@@ -100,7 +100,7 @@ def fast_log(v):
     return e * _LN2 + s * p
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def normal_pair(key, counter):
     """Two independent standard normals from one 64-bit hash of ``key + counter·φ``:
     32 bits for the radius (|ξ| < 6.7), 2 for the quadrant and 30 for the angle; the
@@ -162,7 +162,7 @@ def block_codes(ld, sens, out):
             out[lane] |= bit if ld[i, lane] < ld[j, lane] else 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def goal_outcome(live, done_at, d2, steps, dt, delta2, penalty):
     """Goal mode's (cost, steps taken) of a finished lane at squared goal distance d2: the
     time to the goal, or ``steps·dt + penalty·distance`` when never within δ
@@ -174,7 +174,7 @@ def goal_outcome(live, done_at, d2, steps, dt, delta2, penalty):
     return steps * dt + penalty * np.sqrt(d2), done_at
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def bin_position(hist, c, x, y, hbox):
     """Count position (x, y) in chunk c's occupancy histogram over ``hbox`` =
     (x0, y0, gx/(x1-x0), gy/(y1-y0)), positions outside clamped to the edge bins."""

@@ -28,13 +28,13 @@ def _llvm_sqrt(typingctx, x):
     return types.float64(types.float64), codegen
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def sqrt(x):
     """IEEE square root (correctly rounded: the bits of ``math.sqrt``), as LLVM's intrinsic."""
     return _llvm_sqrt(x)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def sincos(x):
     """``(sin x, cos x)`` within 1e-15 of libm for |x| ≤ 1e5 (relative to 1): x reduced by
     the nearest multiple q of π/2, Taylor polynomials to degree 15 and 16 on |r| ≤ π/4,
@@ -57,13 +57,13 @@ def sincos(x):
     return sn, cs
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def sin(x):
     """:func:`sincos`'s sine."""
     return sincos(x)[0]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def cos(x):
     """:func:`sincos`'s cosine."""
     return sincos(x)[1]

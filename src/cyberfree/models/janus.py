@@ -34,7 +34,7 @@ __all__ = ["JanusSwimmer", "JanusParams"]
 J_DT, J_V0, J_OMEGA0, J_SIGMA_T, J_SIGMA_R, J_CAP = range(6)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def janus_step(s, row, par):
     """Euler step of the active Brownian particle under mode row (u, w), noiseless."""
     x, y, th = s
@@ -44,13 +44,13 @@ def janus_step(s, row, par):
     return x + speed * cs, y + speed * sn, th + dt * par[J_OMEGA0] * row[1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def janus_noise(s, par, z):
     """Euler-Maruyama's thermal kicks: √(2 D_t dt)·(ξx, ξy) and √(2 D_r dt)·ξθ."""
     return par[J_SIGMA_T] * z[0], par[J_SIGMA_T] * z[1], par[J_SIGMA_R] * z[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def janus_jacobian(s, row, par):
     """∂step/∂s at zero noise: the heading turns the displacement."""
     speed = par[J_DT] * par[J_V0] * row[0]
@@ -58,7 +58,7 @@ def janus_jacobian(s, row, par):
     return (1.0, 0.0, -speed * sn), (0.0, 1.0, speed * cs), (0.0, 0.0, 1.0)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def janus_reading(s, sx, sy, par, eps2):
     """The cap's reading of the source at (sx, sy): concentration 1/max(r², ε²) weighted by
     ``1 + κ·cos φ`` (φ between the heading and the source), as ``max(r², ε²)/(1 + κ cos φ)``

@@ -23,14 +23,14 @@ __all__ = ["PointCell"]
 P_DT, P_VMAX, P_EPS, P_SIGMA = range(4)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _fsign(v):
     """The sign of v as a float (-1.0, 0.0 or 1.0) from two compare-and-masks: no integer
     round trip, so a lane loop stays vectorised."""
     return (1.0 if v > 0.0 else 0.0) - (1.0 if v < 0.0 else 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _accel(x, y, row, eps2):
     """Acceleration ``w · (sign(x_s − x), sign(y_s − y)) / max(r, ε)²`` towards row
     (x_s, y_s, w); σ0 (w = 0) gives ±0, no branch."""
@@ -40,7 +40,7 @@ def _accel(x, y, row, eps2):
     return inv * _fsign(dx), inv * _fsign(dy)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def point_step(s, row, par):
     """One semi-implicit Euler step towards the actuator row (x_s, y_s, w):
     ``v ← clip(v + dt·a)``, ``p ← p + dt·v``."""
@@ -53,7 +53,7 @@ def point_step(s, row, par):
     return x + dt * vx, y + dt * vy, vx, vy
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _velocity_adjoint(s1, par, lam):
     """∂J/∂u of the pre-clip velocity u = v + dt·a, from λ = ∂J/∂s₁ (zero where s₁'s speed
     is clipped)."""
@@ -64,7 +64,7 @@ def _velocity_adjoint(s1, par, lam):
     return gu0, gu1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def point_adjoint(s, s1, row, par, lam):
     """λᵀ ∂s₁/∂s through the step from s to s₁ under row: the sign terms have zero
     derivative, 1/r² does not (∂(w/r²)/∂p = 2w·d/r⁴ with d = source − position)."""
@@ -84,7 +84,7 @@ def point_adjoint(s, s1, row, par, lam):
     return lam[0] + dt * dpx, lam[1] + dt * dpy, gu0, gu1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def point_insertion(s, s1, row, nominal, par, lam):
     """d = ρᵀ(f_row − f_nominal) at s (paper Eq. 8): the accelerations' difference against
     the adjoint of the pre-clip velocity (s₁ the nominal's next state, λ = ∂J/∂s₁)."""
@@ -95,13 +95,13 @@ def point_insertion(s, s1, row, nominal, par, lam):
     return gu0 * (mx - bx) + gu1 * (my - by)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def point_noise(s, par, z):
     """The diffusion σ·(ξx, ξy) added to the position after the step."""
     return par[P_SIGMA] * z[0], par[P_SIGMA] * z[1], 0.0, 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def point_jacobian(s, row, par):
     """∂step/∂s: the sign terms have zero derivative, 1/r² and the integrator do not; a
     clipped speed has zero derivative (the matrix :func:`point_adjoint` multiplies by)."""

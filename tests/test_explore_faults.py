@@ -12,6 +12,7 @@ import signal
 import sqlite3
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -29,6 +30,7 @@ from stores import (
 from cyberfree import paper_scenario
 from cyberfree.explore import explore
 from cyberfree.explore.store import LOCK_FILE, Store, StoreError
+from cyberfree.interrupt import interrupts_noted, raise_if_interrupted
 from cyberfree.stages.sensors import default_reference
 
 SMALL = {"montecarlo": {"n_eval": 400, "n_projection": 20}}  # tasks long enough to act on
@@ -241,6 +243,29 @@ def test_the_lock_refuses_a_live_writer_and_not_a_killed_one(tmp_path):
     Store.open(tmp_path / "s").close()  # readers take no lock
     store.close()
     Store.open(tmp_path / "s", {"sweep": 1}).close()
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
+                    reason="signal handlers are set in the main thread only")
+def test_a_ctrl_c_a_finaliser_swallowed_stops_the_loop_at_its_next_check(monkeypatch):
+    """Python prints a KeyboardInterrupt raised in ``__del__`` and goes on (a search once
+    ran to its end that way); the note it leaves is raised at the loop's next check (the
+    engine checks between results), and ends with the block."""
+
+    class Interrupts:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10_000):  # the handler runs in here
+                pass
+
+    swallowed = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: swallowed.append(u.exc_type))
+    with interrupts_noted():
+        Interrupts()  # collected at once: its finaliser swallows the interrupt
+        assert swallowed == [KeyboardInterrupt]
+        with pytest.raises(KeyboardInterrupt):
+            raise_if_interrupted()
+    raise_if_interrupted()
 
 
 def test_ctrl_c_of_a_reproduction_leaves_nothing(tmp_path):

@@ -2,7 +2,9 @@
 
 A long command (a sweep, a reproduction) turns ``KeyboardInterrupt`` into
 :class:`Interrupted`, whose message tells the user what is on disk and how to go on; the
-command line prints that one line and exits 130, the shell's code for SIGINT.
+command line prints that one line and exits 130, the shell's code for SIGINT. Python
+swallows a ``KeyboardInterrupt`` raised inside a finaliser (it prints "Exception ignored in
+…" and goes on), so a long loop also notes Ctrl-C and looks at the note between its steps.
 """
 
 from __future__ import annotations
@@ -12,7 +14,8 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["Interrupted", "EXIT_INTERRUPTED", "sigint_ignored"]
+__all__ = ["Interrupted", "EXIT_INTERRUPTED", "interrupts_noted", "raise_if_interrupted",
+           "sigint_ignored"]
 
 #: exit code of a command stopped by Ctrl-C (128 + SIGINT)
 EXIT_INTERRUPTED = 130
@@ -20,6 +23,40 @@ EXIT_INTERRUPTED = 130
 
 class Interrupted(KeyboardInterrupt):
     """Ctrl-C, with one line saying what was kept and how to resume."""
+
+
+_noted = threading.Event()
+
+
+@contextmanager
+def interrupts_noted() -> Iterator[None]:
+    """Ctrl-C acts as before (the handler in place runs) and is also noted while the block
+    runs, so that one landing in a finaliser, where Python swallows the
+    ``KeyboardInterrupt``, still stops the block at its next :func:`raise_if_interrupted`.
+    In a thread other than the main one, or where SIGINT is ignored, nothing changes."""
+    before = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(before):
+        yield
+        return
+
+    def note(signum, frame):
+        _noted.set()
+        before(signum, frame)
+
+    _noted.clear()
+    signal.signal(signal.SIGINT, note)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
+        _noted.clear()
+
+
+def raise_if_interrupted() -> None:
+    """``KeyboardInterrupt`` if Ctrl-C came during :func:`interrupts_noted`'s block (a loop
+    calls this between its steps)."""
+    if _noted.is_set():
+        raise KeyboardInterrupt
 
 
 @contextmanager

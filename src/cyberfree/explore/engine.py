@@ -20,7 +20,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from ..interrupt import sigint_ignored
+from ..interrupt import raise_if_interrupted, sigint_ignored
 
 __all__ = ["EngineError", "EngineLost", "LazyEngine", "engine", "run_tasks",
            "CONNECT_TIMEOUT", "ENV_WORKER_TIMEOUT", "worker_timeout"]
@@ -233,6 +233,7 @@ def run_tasks(client: Any, fn: Callable, shared: Any, items: Sequence[Any],
 
     try:
         while todo:
+            raise_if_interrupted()  # a Ctrl-C a finaliser swallowed
             if not futures:
                 shared_f = client.submit(_hold, data, pure=False)
                 for k in todo:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..interrupt import Interrupted
+from ..interrupt import Interrupted, interrupts_noted
 from ..metrics import evaluate, ideal_evaluation, ideal_reference
 from ..policies import FixedMode, RasterPolicy
 from ..scenario import Scenario
@@ -249,7 +249,7 @@ def explore(scn: Scenario, out: str | Path, *, sensors: str | Sequence[str] | No
     worker_timeout()  # a bad $CYBERFREE_WORKER_TIMEOUT is refused before the store is made
     # a given scheduler is reached before the store is touched; a local cluster starts
     # only when there is work for it
-    with LazyEngine(workers, scheduler) as get_client:
+    with interrupts_noted(), LazyEngine(workers, scheduler) as get_client:
         store = Store.open(out, identity)
         try:
             result = _sweep(store, scn, space, objs, reference, out, get_client,

@@ -46,13 +46,15 @@ def wait_stored(proc: subprocess.Popen, store: Path, sets: int, timeout: float =
 
 
 def worker_pids(pid: int) -> list[int]:
-    """The Dask worker processes a local cluster of process ``pid`` spawned."""
+    """The Dask worker processes a local cluster of process ``pid`` started: forked from
+    its fork server (whose command line they share), or spawned."""
     import psutil
 
     out = []
     for child in psutil.Process(pid).children(recursive=True):
         try:
-            if "spawn_main" in " ".join(child.cmdline()):
+            line = " ".join(child.cmdline())
+            if "spawn_main" in line or ("forkserver" in line and child.ppid() != pid):
                 out.append(child.pid)
         except psutil.Error:
             pass

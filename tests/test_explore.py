@@ -199,12 +199,15 @@ def _library_args():
     return ["--sensors", LIBRARY["sensors"], "--actuators", LIBRARY["actuators"]]
 
 
-def test_kill_9_then_resume_equals_an_uninterrupted_run(files, tmp_path):
+def test_kill_9_then_resume_equals_an_uninterrupted_run(files, small, tmp_path):
     """15 sensor sets = 2 tasks; kill the whole process group after the first is stored
-    (a stale lock left behind)."""
+    (a stale lock left behind). The uninterrupted run's rows need no front."""
+    library = {"sensors": "1/2,1/3,1/5,2/3", "actuators": "1,4"}
+    explore(small, tmp_path / "full", workers=1, hardware=False, page=False,
+            reference=default_reference(paper_scenario()), **library)
     args = ["--scenario", files / "small.toml", "--reference", files / "policy.npz",
-            "--sensors", "1/2,1/3,1/5,2/3", "--actuators", "1,4", "--workers", "1"]
-    assert run_cli(["explore", "--out", tmp_path / "full", *args]) == 0
+            "--sensors", library["sensors"], "--actuators", library["actuators"],
+            "--workers", "1"]
     out = tmp_path / "killed"
     pid = kill_when_stored(["explore", "--out", out, *args], out, sets=1)
     with sqlite3.connect(out / "designs.sqlite") as conn:

@@ -1,31 +1,63 @@
 """Worker processes that start ready: a fork server that imported the callers' modules once.
 
 A spawned worker imports what it needs itself (matplotlib and the plot modules are about
-2 s of CPU); forked from a server that imported them once, it starts with them loaded. The
-server is a fresh single-threaded process, so forking from it is safe whatever threads the
-caller runs.
+2 s of CPU, Dask and the scoring code about 1.3 s); forked from a server that imported them
+once, it starts with them loaded. The server is a fresh single-threaded process, so forking
+from it is safe whatever threads the caller runs. It is one per process and its
+environment is every worker's: a caller that needs other variables than the running
+server's (one kernel thread per worker, say) gets spawned workers instead.
 """
 
 from __future__ import annotations
 
 import multiprocessing
-from collections.abc import Sequence
+import os
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from multiprocessing import forkserver
 from multiprocessing.context import BaseContext
 
-__all__ = ["ready_context"]
+__all__ = ["environment", "ready_context"]
+
+#: the environment the running fork server was started with (None: no server started here)
+_server_env: dict[str, str] | None = None
 
 
-def ready_context(preload: Sequence[str]) -> BaseContext:
-    """The context to start workers in: the fork server, started now and importing
-    ``preload`` while the caller goes on, where the platform has one; spawn elsewhere.
+@contextmanager
+def environment(values: Mapping[str, str]) -> Iterator[None]:
+    """``os.environ`` with ``values`` set, restored afterwards (a process started within
+    the block inherits them)."""
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def ready_context(preload: Sequence[str], env: Mapping[str, str] | None = None
+                  ) -> BaseContext:
+    """The context to start workers in: the fork server, started now with ``env`` set and
+    importing ``preload`` while the caller goes on, where the platform has one; spawn
+    elsewhere, and where the server already runs with other values of ``env``.
 
     Call it as early as possible (the first worker waits for the server's imports). The
     server is one per process: a later call's ``preload`` applies only if none runs yet.
     """
+    global _server_env
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
+    wanted = dict(env or {})
+    if _server_env is not None and any(_server_env.get(k) != v for k, v in wanted.items()):
+        return multiprocessing.get_context("spawn")
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(list(preload))
-    forkserver.ensure_running()
+    if _server_env is None:
+        with environment(wanted):
+            ctx.set_forkserver_preload(list(preload))
+            forkserver.ensure_running()
+            _server_env = dict(os.environ)
     return ctx

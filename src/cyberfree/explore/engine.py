@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ..interrupt import raise_if_interrupted, sigint_ignored
+from ..workers import environment, ready_context
 
 __all__ = ["EngineError", "EngineLost", "LazyEngine", "engine", "run_tasks",
            "CONNECT_TIMEOUT", "ENV_WORKER_TIMEOUT", "worker_timeout"]
@@ -39,6 +40,9 @@ _RETRIES = 3
 #: environment of local workers: one thread per process for every threaded library
 _WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                "MKL_NUM_THREADS": "1"}
+#: what local workers import to run every task, once, in the fork server they start from
+_WORKER_MODULES = ("distributed", "cyberfree.explore.score", "cyberfree.explore.build",
+                   "cyberfree.hardware")
 
 
 class EngineError(ValueError):
@@ -70,6 +74,7 @@ def engine(workers: int | None = None, scheduler: str | None = None) -> Iterator
     """A connected ``distributed.Client``: to ``scheduler`` (``tcp://host:port`` or a
     scheduler file) when given, else to a new ``LocalCluster`` of ``workers`` processes
     (default: one per core)."""
+    import dask
     from distributed import Client, LocalCluster
 
     worker_timeout()  # a bad value is refused before anything starts
@@ -101,21 +106,26 @@ def engine(workers: int | None = None, scheduler: str | None = None) -> Iterator
     if n < 1:
         raise EngineError(f"--workers must be at least 1; got {n}")
     # Ctrl-C reaches the whole process group, but the driver alone answers it: workers
-    # spawned while SIGINT is ignored keep ignoring it, and the plugin makes every later
-    # one (a worker its nanny restarts) do so too. A Ctrl-C during these seconds is lost.
+    # started (or a fork server started) while SIGINT is ignored keep ignoring it, and the
+    # plugin makes every later one (a worker its nanny restarts) do so too. A Ctrl-C
+    # during these seconds is lost.
     cluster = client = None
+    # the environment is inherited at the fork server's start (or at spawn), before the
+    # worker imports numba; a worker the nanny restarts starts the same way
+    with environment(_WORKER_ENV), sigint_ignored():
+        method = ready_context(_WORKER_MODULES, _WORKER_ENV).get_start_method()
     try:
-        # the environment is inherited at spawn, before the worker imports numba
-        with _environment(_WORKER_ENV), sigint_ignored():
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   scheduler_port=0, dashboard_address=":0",
-                                   silence_logs=logging.ERROR, env=dict(_WORKER_ENV))
-            client = Client(cluster)
-            from .workers import QuietInterrupt
+        with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+            with environment(_WORKER_ENV), sigint_ignored():
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                       scheduler_port=0, dashboard_address=":0",
+                                       silence_logs=logging.ERROR, env=dict(_WORKER_ENV))
+                client = Client(cluster)
+                from .workers import QuietInterrupt
 
-            client.register_plugin(QuietInterrupt())
-        with _quiet_logs("tornado.application"):  # as above: a Ctrl-C inside a call
-            yield client
+                client.register_plugin(QuietInterrupt())
+            with _quiet_logs("tornado.application"):  # as above: a Ctrl-C inside a call
+                yield client
     finally:
         with sigint_ignored(), _quiet_logs():
             if client is not None:
@@ -140,21 +150,6 @@ def _quiet_logs(*names: str) -> Iterator[None]:
     finally:
         for log, level in zip(logs, old, strict=True):
             log.setLevel(level)
-
-
-@contextmanager
-def _environment(values: dict[str, str]) -> Iterator[None]:
-    """``os.environ`` with ``values`` set, restored afterwards."""
-    old = {k: os.environ.get(k) for k in values}
-    os.environ.update(values)
-    try:
-        yield
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 class _Watch:

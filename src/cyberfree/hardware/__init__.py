@@ -8,26 +8,18 @@ ids); nothing here depends on the rest of cyberfree.
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._files import write_text_atomic
-from .diagrams import (
-    DDNode,
-    DecisionDiagram,
-    circuit_drawing,
-    circuit_svg,
-    decision_diagram,
-    decision_diagram_figure,
-    decision_diagram_svg,
-)
 from .fabrication import GENETIC_LIBRARY, GeneticLibrary, fabrication_record
 from .logic import (
     CONFLICT,
@@ -75,6 +67,31 @@ from .verilog import (
     to_verilog,
     to_verilog_case,
 )
+
+if TYPE_CHECKING:
+    from .diagrams import (
+        DDNode,
+        DecisionDiagram,
+        circuit_drawing,
+        circuit_svg,
+        decision_diagram,
+        decision_diagram_figure,
+        decision_diagram_svg,
+    )
+
+#: the diagrams' names, imported on first use: schemdraw and matplotlib are most of this
+#: package's import time, and logic, Verilog, benches and gate counts need neither
+_DIAGRAMS = ("DDNode", "DecisionDiagram", "circuit_drawing", "circuit_svg", "decision_diagram",
+             "decision_diagram_figure", "decision_diagram_svg")
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _DIAGRAMS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(".diagrams", __name__), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "HardwareCheck",
@@ -295,6 +312,8 @@ def export_design(
     write_text_atomic(paths["testbench"], testbench(design, replay=replay))
     write_text_atomic(paths["fabrication"], fab)
     write_sbol(design, paths["sbol"], namespace)
+    from .diagrams import circuit_svg, decision_diagram_svg
+
     decision_diagram_svg(design, paths["decision_diagram"], colors=colors)
     circuit_svg(design, paths["circuit"], colors=colors)
     write_text_atomic(paths["design"], text)  # last: its presence marks a complete export

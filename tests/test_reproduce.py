@@ -1,12 +1,17 @@
 """The one-command reproduction: outputs, determinism, safety of the output directory."""
 
 import json
+import os
+import signal
+import sys
+import threading
 
 import pytest
 from click.testing import CliRunner
 
 from cyberfree import paper_scenario
 from cyberfree.cli import main
+from cyberfree.interrupt import Interrupted
 from cyberfree.reproduce import (
     MARKER,
     OutputDirError,
@@ -90,6 +95,32 @@ def test_interrupted_run_leaves_nothing(tmp_path, monkeypatch):
     monkeypatch.setattr(rp, "_controllers_stage", boom)
     with pytest.raises(KeyboardInterrupt):
         run_reproduction(paper_scenario(), tmp_path / "out", quick=True, echo=lambda _m: None)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
+                    reason="signal handlers are set in the main thread only")
+def test_a_ctrl_c_a_finaliser_swallowed_stops_the_run_at_its_next_step(tmp_path, monkeypatch):
+    """Python prints a KeyboardInterrupt raised in ``__del__`` and goes on; the run notes
+    it and stops at its next progress step, leaving nothing behind."""
+
+    class Interrupts:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10_000):  # the handler runs in here
+                pass
+
+    swallowed, lines = [], []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: swallowed.append(u.exc_type))
+
+    def echo(line):
+        lines.append(line)
+        if len(lines) == 1:
+            Interrupts()  # collected at once: its finaliser swallows the interrupt
+
+    with pytest.raises(Interrupted):
+        run_reproduction(paper_scenario(), tmp_path / "out", quick=True, echo=echo)
+    assert swallowed == [KeyboardInterrupt] and len(lines) == 1, lines
     assert list(tmp_path.iterdir()) == []
 
 

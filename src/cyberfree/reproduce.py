@@ -14,7 +14,7 @@ from multiprocessing.process import BaseProcess
 from pathlib import Path
 
 from .api import controller_policy
-from .interrupt import Interrupted, sigint_ignored
+from .interrupt import Interrupted, interrupts_noted, raise_if_interrupted, sigint_ignored
 from .io import write_json
 from .metrics import evaluate, ideal_evaluation, ideal_reference
 from .policies import Policy
@@ -117,7 +117,8 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
     try:
-        with figure_formats(*((("png",), 70) if quick else (("png", "svg"), 130))):
+        with interrupts_noted(), \
+                figure_formats(*((("png",), 70) if quick else (("png", "svg"), 130))):
             rep = _run_stages(scn, work, echo, quick, bar, background_figures and not quick)
         (work / MARKER).write_text("cyberfree reproduction\n")
         if out.exists():
@@ -160,6 +161,7 @@ class _Progress:
         self.steps: dict[str, int] = {}
 
     def start(self, name: str, label: str) -> None:
+        raise_if_interrupted()  # a Ctrl-C a finaliser swallowed stops the run here
         self.close()
         self.k += 1
         self.stage, self.label = name, label
@@ -169,6 +171,7 @@ class _Progress:
             self.bar(label, 0, self.expected.get(label))
 
     def __call__(self, message: str) -> None:
+        raise_if_interrupted()
         self.echo(f"      {time.perf_counter() - self.t0:6.1f} s  {self.stage}: {message}")
         self.steps[self.label] += 1
         if self.bar:

@@ -213,11 +213,14 @@ def figures_in_background(workers: int = 2, *,
 def _tight_box(fig: Figure, dpi: float) -> Bbox:
     """The box ``fig.savefig(..., dpi=dpi, bbox_inches="tight")`` crops to (padded, in
     inches), laid out once: saved with it, a raster is the same file to the byte, and every
-    further format skips the layout pass savefig would run again for it."""
+    further format skips the layout pass savefig would run again for it. The extents are
+    measured without drawing (savefig draws first, without rendering, to the same box)
+    unless a layout engine has to place the axes first."""
     old = fig.dpi
     fig.dpi = dpi
     try:
-        fig.draw_without_rendering()
+        if fig.get_layout_engine() is not None:
+            fig.draw_without_rendering()
         box = fig.get_tightbbox()
     finally:
         fig.dpi = old

@@ -1,6 +1,7 @@
 import fcntl
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -66,3 +67,12 @@ def quick_reproduction(tmp_path_factory):
         if not (out / "metrics.json").is_file():  # moved into place whole, at its end
             return make(out)
     return Reproduction(out, json.loads((out / "metrics.json").read_text(encoding="utf-8")))
+
+
+@pytest.fixture
+def sigint_raises():
+    """SIGINT raises KeyboardInterrupt for the test's duration, as at a terminal: a suite
+    run from a background job inherits it ignored."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)

@@ -247,7 +247,8 @@ def test_the_lock_refuses_a_live_writer_and_not_a_killed_one(tmp_path):
 
 @pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
                     reason="signal handlers are set in the main thread only")
-def test_a_ctrl_c_a_finaliser_swallowed_stops_the_loop_at_its_next_check(monkeypatch):
+def test_a_ctrl_c_a_finaliser_swallowed_stops_the_loop_at_its_next_check(monkeypatch,
+                                                                         sigint_raises):
     """Python prints a KeyboardInterrupt raised in ``__del__`` and goes on (a search once
     ran to its end that way); the note it leaves is raised at the loop's next check (the
     engine checks between results), and ends with the block."""

@@ -100,7 +100,8 @@ def test_interrupted_run_leaves_nothing(tmp_path, monkeypatch):
 
 @pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
                     reason="signal handlers are set in the main thread only")
-def test_a_ctrl_c_a_finaliser_swallowed_stops_the_run_at_its_next_step(tmp_path, monkeypatch):
+def test_a_ctrl_c_a_finaliser_swallowed_stops_the_run_at_its_next_step(tmp_path, monkeypatch,
+                                                                       sigint_raises):
     """Python prints a KeyboardInterrupt raised in ``__del__`` and goes on; the run notes
     it and stops at its next progress step, leaving nothing behind."""
 

@@ -110,9 +110,10 @@ def engine(workers: int | None = None, scheduler: str | None = None) -> Iterator
     # plugin makes every later one (a worker its nanny restarts) do so too. A Ctrl-C
     # during these seconds is lost.
     cluster = client = None
-    # the environment is inherited at the fork server's start (or at spawn), before the
-    # worker imports numba; a worker the nanny restarts starts the same way
-    with environment(_WORKER_ENV), sigint_ignored():
+    # the environment is inherited at the fork server's start (ready_context sets it) or
+    # at spawn, before the worker imports numba; a worker the nanny restarts starts the same
+    # way
+    with sigint_ignored():
         method = ready_context(_WORKER_MODULES, _WORKER_ENV).get_start_method()
     try:
         with dask.config.set({"distributed.worker.multiprocessing-method": method}):

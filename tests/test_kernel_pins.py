@@ -199,6 +199,23 @@ def _case_scoring_hashed(scn):
     return _score(s7, sensors, n_tables=2)
 
 
+def _four_sources(scn):
+    """The world with its first four sources: a cell of fewer sources than the generated
+    loops read (docs/models.md §2), whose numbers are those of loops made for four."""
+    return scn.with_changes(sources={"positions": [list(p) for p in scn.source_xy[:4]]})
+
+
+def _case_four_sources(scn):
+    """A region design, Algorithm 2's inner loop and the table scoring on four sources."""
+    s4 = _four_sources(scn)
+    names = "1/2,1/3,2/4,1/4"
+    sens = parse_sensors(names, s4)
+    policy = cf.RegionPolicy(sens, {c: c % s4.n_modes for c in range(1 << len(sens))})
+    return (*_res(cf.rollout(s4, policy, _starts(s4))),
+            *_goal_modes_inside(s4, benchmark_policy(s4), names),
+            *_score(s4, sens, n_tables=2))
+
+
 CASES = {
     "raster": _case_raster,
     "region": _case_region,
@@ -217,6 +234,7 @@ CASES = {
     "mig": _case_mig,
     "scoring": _case_scoring,
     "scoring_hashed": _case_scoring_hashed,
+    "four_sources": _case_four_sources,
 }
 
 #: (case, world) -> digest, computed with the hand-tuned kernels of the paper's reproduction
@@ -286,6 +304,12 @@ PINS = {
     ('scoring_hashed', 'diffusion'): 'a58e07eb4a150089',
     ('scoring_hashed', 'receptor'): '4c57fad6ca0c77ef',
     ('scoring_hashed', 'broken'): 'e451d19d260b81ee',
+    # computed with loops generated for four sources, before a cell of fewer than six ran
+    # the six-source loops
+    ('four_sources', 'quiet'): '1bb904f1f30964a7',
+    ('four_sources', 'diffusion'): '20ff53845335f05c',
+    ('four_sources', 'receptor'): 'f3503598da330ff8',
+    ('four_sources', 'broken'): '5655cf5620aeafa3',
 }
 
 

@@ -203,6 +203,9 @@ def test_kernels_are_generated_once_per_model_and_shape():
     assert kernels_for(models.JanusSwimmer, 3, 2, 6, 6) is janus
     assert kernels_for(models.PointCell, 4, 3, 6, 4) is not janus
     assert "model_step(" in Path(janus.__file__).read_text()
+    # a cell of fewer sources than six runs the six-source loops: nothing new to compile
+    for few in (1, 2, 4):
+        assert kernels_for(models.JanusSwimmer, 3, 2, few, 6) is janus
 
 
 def test_a_compiled_loop_is_compiled_once_whatever_the_seed_and_the_thread_count():

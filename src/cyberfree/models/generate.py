@@ -32,10 +32,14 @@ from types import ModuleType
 from ..lanes import PAIRS_PER_STEP
 from .base import CellModel, ModelError
 
-__all__ = ["MAX_DRAWS", "kernels_for", "pair_stride", "source_text"]
+__all__ = ["MAX_DRAWS", "MIN_SOURCES", "kernels_for", "pair_stride", "source_text"]
 
 #: most normal draws a model's noise may read per step
 MAX_DRAWS = 8
+#: fewest sources a generated module reads: a cell with fewer runs the loops of this many,
+#: its last source read again in the places past its own (no comparator reads them), so
+#: every small cell shares the compiled loops of a six-source one, the paper's cell
+MIN_SOURCES = 6
 #: a compiled loop: a range of chunks (tables, states) of a call, run by
 #: :func:`cyberfree.lanes.in_chunks` in threads at once (it releases the GIL)
 _LOOP = "@njit(cache=True, nogil=True, error_model='numpy')"
@@ -133,8 +137,11 @@ def _read_all(t: _Text, indent: int, has_reading: bool, st: list[str], nsrc: int
     sine and cosine of the heading) is computed once per lane, not once per source. The
     source positions are scalars first and the lane's state is read once, before the
     stores (an array read after a store to another array may alias it, so the compiler
-    would read it again and recompute what depends on it)."""
-    t(indent, *[f"sx{u}, sy{u} = src[{u}, 0], src[{u}, 1]" for u in range(nsrc)])
+    would read it again and recompute what depends on it). The rows past the cell's own
+    sources (:data:`MIN_SOURCES`) are read and never compared."""
+    t(indent, "last = src.shape[0] - 1  # a cell of fewer sources: its last read again",
+      *[f"sx{u}, sy{u} = src[min({u}, last), 0], src[min({u}, last), 1]"
+        for u in range(nsrc)])
     mine = [f"sl{i}" for i in range(len(st))]
     t(indent, f"for lane in range({lanes}):",
       f"    {', '.join(mine)}, = {', '.join(st)},",
@@ -163,11 +170,12 @@ _SCRATCH = {
 }
 
 
-def _scratch(t: _Text, indent: int, names: str, d: int, k: int, nz: int) -> None:
+def _scratch(t: _Text, indent: int, names: str, d: int, k: int, nz: int, nsrc: int) -> None:
     """Allocate a block's scratch ``names`` in the function that uses it: arrays it owns,
     which the compiler knows alias nothing, so its lane loops vectorise (an array passed
-    in may alias another, which keeps a loop with a store scalar)."""
-    t(indent, "npad = 2 * ((src.shape[0] + 1) // 2)",
+    in may alias another, which keeps a loop with a store scalar). The readings' rows:
+    the module's ``nsrc`` sources, padded to an even count for the receptor noise's pairs."""
+    t(indent, f"npad = {2 * ((nsrc + 1) // 2)}",
       *[f"{name} = {_SCRATCH[name].format(d=d, k=k, nz=max(nz, 1))}"
         for name in names.split(", ")])
 
@@ -236,7 +244,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     t(0, _LOOP, f"def _block_{name}(c0, c1, nblocks, {args}):",
       '    """Chunks c0..c1 of the blocks of lanes, each block from its starts to its costs."""',
       *_DERIVED, *_CHUNK_BLOCKS)
-    _scratch(t, 3, scratch, d, k, nz)
+    _scratch(t, 3, scratch, d, k, nz, nsrc)
     t(3, "n = starts.shape[0]",
       "nsrc = src.shape[0]",
       "per_traj = oinside.shape[0] > 0",
@@ -565,9 +573,8 @@ def _state_codes(t: _Text, d: int, nsrc: int, npar: int, has_reading: bool) -> N
     t(0, _LOOP, "def _state_codes(c0, c1, nblocks, states, par, src, eps2, sens, out):",
       '    """Chunks c0..c1."""',
       "    n = states.shape[0]",
-      "    nsrc = src.shape[0]",
       "    for c in range(c0, c1):",
-      "        ld = np.empty((nsrc, BLOCK))",
+      f"        ld = np.empty(({nsrc}, BLOCK))",
       "        cb = np.empty(BLOCK, np.int64)",
       "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
       "            i0 = b * BLOCK",
@@ -656,7 +663,7 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "            i0 = b * BLOCK")
     start = len(t.lines)
     _scratch(t, 1, "S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb"
-             + (", mem" if memory else ""), d, k, nz)
+             + (", mem" if memory else ""), d, k, nz, nsrc)
     t(0, "    n = starts.shape[0]",
       "    nsrc = src.shape[0]",
       "    full = False",
@@ -762,7 +769,7 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
 
 
 _HEADER = '''"""Kernels generated for {model} (d = {d}, row width {k}, {nz} draws per step,
-{nsrc} sources, {npar} parameters) by
+{nsrc} sources read, {npar} parameters) by
 :mod:`cyberfree.models.generate`. Do not edit: the generator rewrites nothing and numba
 caches the compiled loops beside this file."""
 
@@ -880,8 +887,10 @@ def _cache_root() -> Path:
 def kernels_for(cls: type[CellModel], d: int, k: int, nsrc: int, npar: int) -> ModuleType:
     """The compiled kernels of model class ``cls`` for state dimension ``d``, mode row
     width ``k``, ``nsrc`` sources and ``npar`` step parameters (the generated module of
-    :func:`source_text`)."""
+    :func:`source_text`). A cell of fewer than :data:`MIN_SOURCES` sources gets the module
+    of that many."""
     check_protocol(cls)
+    nsrc = max(nsrc, MIN_SOURCES)
     if not 0 <= cls.n_noise <= MAX_DRAWS:
         raise ModelError(f"{cls.__name__}.n_noise must be in 0..{MAX_DRAWS} normal "
                          f"draws per step; got {cls.n_noise}")
@@ -953,7 +962,7 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise:
       '    """Chunks c0..c1 of the blocks of lanes one step (or, not moving, their readings)."""',
       *_DERIVED, *_CHUNK_BLOCKS)
     start = len(t.lines)
-    _scratch(t, 1, "S, R, Z, Js, ld, cb, keys, ctrs", d, k, nz)
+    _scratch(t, 1, "S, R, Z, Js, ld, cb, keys, ctrs", d, k, nz, nsrc)
     t(0, "    n = states.shape[0]", "    nsrc = src.shape[0]",
       *[f"    g{q} = goal[{q}]" for q in range(d)],
       *[f"    Qd{q} = Q[{q}, {q}]" for q in range(d)],

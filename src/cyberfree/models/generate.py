@@ -29,16 +29,19 @@ from functools import cache
 from pathlib import Path
 from types import ModuleType
 
+import numpy as np
+
 from ..lanes import PAIRS_PER_STEP
 from .base import CellModel, ModelError
 
-__all__ = ["MAX_DRAWS", "MIN_SOURCES", "kernels_for", "pair_stride", "source_text"]
+__all__ = ["MAX_DRAWS", "MIN_SOURCES", "kernels_for", "pad_sources", "pair_stride",
+           "source_text"]
 
 #: most normal draws a model's noise may read per step
 MAX_DRAWS = 8
-#: fewest sources a generated module reads: a cell with fewer runs the loops of this many,
-#: its last source read again in the places past its own (no comparator reads them), so
-#: every small cell shares the compiled loops of a six-source one, the paper's cell
+#: fewest sources a generated module reads: a cell with fewer runs the module of this many,
+#: its source positions padded by :func:`pad_sources`, so every small cell shares the
+#: compiled loops of a six-source one (the paper's cell) instead of compiling its own
 MIN_SOURCES = 6
 #: a compiled loop: a range of chunks (tables, states) of a call, run by
 #: :func:`cyberfree.lanes.in_chunks` in threads at once (it releases the GIL)
@@ -52,6 +55,17 @@ _CHUNK_BLOCKS = (
     "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
     "            i0 = b * BLOCK")
 _BOUND: dict[str, tuple] = {}
+
+
+def pad_sources(src: np.ndarray, n: int) -> np.ndarray:
+    """The source positions ``src`` (m, 2) as a module of ``n`` ≥ m sources reads them: the
+    last source repeated in the rows past m. No comparator reads a repeat (they name the
+    cell's own sources), and the receptor noise of source u is pair u // 2 + 1 whatever
+    follows it, so the cell's numbers are those of a module of its own count."""
+    m = src.shape[0]
+    if m >= n:
+        return src
+    return np.ascontiguousarray(np.concatenate([src, np.repeat(src[m - 1:], n - m, axis=0)]))
 
 
 def pair_stride(n_noise: int) -> int:
@@ -137,11 +151,8 @@ def _read_all(t: _Text, indent: int, has_reading: bool, st: list[str], nsrc: int
     sine and cosine of the heading) is computed once per lane, not once per source. The
     source positions are scalars first and the lane's state is read once, before the
     stores (an array read after a store to another array may alias it, so the compiler
-    would read it again and recompute what depends on it). The rows past the cell's own
-    sources (:data:`MIN_SOURCES`) are read and never compared."""
-    t(indent, "last = src.shape[0] - 1  # a cell of fewer sources: its last read again",
-      *[f"sx{u}, sy{u} = src[min({u}, last), 0], src[min({u}, last), 1]"
-        for u in range(nsrc)])
+    would read it again and recompute what depends on it)."""
+    t(indent, *[f"sx{u}, sy{u} = src[{u}, 0], src[{u}, 1]" for u in range(nsrc)])
     mine = [f"sl{i}" for i in range(len(st))]
     t(indent, f"for lane in range({lanes}):",
       f"    {', '.join(mine)}, = {', '.join(st)},",
@@ -170,12 +181,11 @@ _SCRATCH = {
 }
 
 
-def _scratch(t: _Text, indent: int, names: str, d: int, k: int, nz: int, nsrc: int) -> None:
+def _scratch(t: _Text, indent: int, names: str, d: int, k: int, nz: int) -> None:
     """Allocate a block's scratch ``names`` in the function that uses it: arrays it owns,
     which the compiler knows alias nothing, so its lane loops vectorise (an array passed
-    in may alias another, which keeps a loop with a store scalar). The readings' rows:
-    the module's ``nsrc`` sources, padded to an even count for the receptor noise's pairs."""
-    t(indent, f"npad = {2 * ((nsrc + 1) // 2)}",
+    in may alias another, which keeps a loop with a store scalar)."""
+    t(indent, "npad = 2 * ((src.shape[0] + 1) // 2)",
       *[f"{name} = {_SCRATCH[name].format(d=d, k=k, nz=max(nz, 1))}"
         for name in names.split(", ")])
 
@@ -233,6 +243,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       f'    """{policy} policy in the {"noisy" if noisy else "quiet"} world (see '
       ':func:`cyberfree.simulate.rollout`): blocks of lanes over fixed chunks."""',
       "    n = starts.shape[0]",
+      f"    src = pad_sources(src, {nsrc})",
       f"    pt = {_par_tuple('par', npar)}",
       "    cost = np.zeros(n)",
       f"    final = np.empty((n, {d}))",
@@ -244,7 +255,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     t(0, _LOOP, f"def _block_{name}(c0, c1, nblocks, {args}):",
       '    """Chunks c0..c1 of the blocks of lanes, each block from its starts to its costs."""',
       *_DERIVED, *_CHUNK_BLOCKS)
-    _scratch(t, 3, scratch, d, k, nz, nsrc)
+    _scratch(t, 3, scratch, d, k, nz)
     t(3, "n = starts.shape[0]",
       "nsrc = src.shape[0]",
       "per_traj = oinside.shape[0] > 0",
@@ -564,6 +575,7 @@ def _state_codes(t: _Text, d: int, nsrc: int, npar: int, has_reading: bool) -> N
     t(0, "def state_codes(states, par_array, src, eps2, sens):",
       '    """Region code of every state (n, d) under comparators ``sens``, noiseless: each',
       '    source read once per state, a block of states at a time."""',
+      f"    src = pad_sources(src, {nsrc})",
       f"    par = {_par_tuple('par_array', npar)}",
       "    n = states.shape[0]",
       "    out = np.empty(n, np.int64)",
@@ -573,8 +585,9 @@ def _state_codes(t: _Text, d: int, nsrc: int, npar: int, has_reading: bool) -> N
     t(0, _LOOP, "def _state_codes(c0, c1, nblocks, states, par, src, eps2, sens, out):",
       '    """Chunks c0..c1."""',
       "    n = states.shape[0]",
+      "    nsrc = src.shape[0]",
       "    for c in range(c0, c1):",
-      f"        ld = np.empty(({nsrc}, BLOCK))",
+      "        ld = np.empty((nsrc, BLOCK))",
       "        cb = np.empty(BLOCK, np.int64)",
       "        for b in range((c * nblocks) // N_CHUNKS, ((c + 1) * nblocks) // N_CHUNKS):",
       "            i0 = b * BLOCK",
@@ -624,6 +637,7 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "    index region · M + memory, region R for codes no region of D) from ``starts``; the cell",
       "    acts on the code it reads (noisy with receptor noise), the records are the",
       "    noiseless codes and positions of the states it visits (docs/explore.md).\"\"\"",
+      f"    src = pad_sources(src, {nsrc})",
       f"    pt = {_par_tuple('par_array', npar)}",
       "    n = starts.shape[0]",
       "    n_tab = modes.shape[0]",
@@ -663,7 +677,7 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
       "            i0 = b * BLOCK")
     start = len(t.lines)
     _scratch(t, 1, "S, R, Z, Js, keys, ld, ln, cb, rd, prev, run, acc, hb"
-             + (", mem" if memory else ""), d, k, nz, nsrc)
+             + (", mem" if memory else ""), d, k, nz)
     t(0, "    n = starts.shape[0]",
       "    nsrc = src.shape[0]",
       "    full = False",
@@ -769,7 +783,7 @@ def _score(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, noisy: bool,
 
 
 _HEADER = '''"""Kernels generated for {model} (d = {d}, row width {k}, {nz} draws per step,
-{nsrc} sources read, {npar} parameters) by
+{nsrc} sources, {npar} parameters) by
 :mod:`cyberfree.models.generate`. Do not edit: the generator rewrites nothing and numba
 caches the compiled loops beside this file."""
 
@@ -779,7 +793,7 @@ from numba import njit
 from cyberfree.lanes import BLOCK, N_CHUNKS, bin_position, block_codes, block_receptor_noise
 from cyberfree.lanes import fast_log, goal_outcome, in_chunks, lane_key, lookup_rows, normal_pair
 from cyberfree.lanes import rest_diagonal, seed_key
-from cyberfree.models.generate import _binding
+from cyberfree.models.generate import _binding, pad_sources
 from cyberfree.code_index import add_pairs as count_pairs, node_of
 
 (model_step, model_noise, model_reading, model_jacobian, model_adjoint,
@@ -888,7 +902,7 @@ def kernels_for(cls: type[CellModel], d: int, k: int, nsrc: int, npar: int) -> M
     """The compiled kernels of model class ``cls`` for state dimension ``d``, mode row
     width ``k``, ``nsrc`` sources and ``npar`` step parameters (the generated module of
     :func:`source_text`). A cell of fewer than :data:`MIN_SOURCES` sources gets the module
-    of that many."""
+    of that many, which reads its sources through :func:`pad_sources`."""
     check_protocol(cls)
     nsrc = max(nsrc, MIN_SOURCES)
     if not 0 <= cls.n_noise <= MAX_DRAWS:
@@ -945,7 +959,8 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise:
     s_lane = _tuple(st)
     args = ("states, nidx, kstep, move, nseed, sensor, draws, stride, steps, dt, eps2, par, "
             "sens, src, prows, goal, Q, P1, modes, cost, codes")
-    head = [f"    pt = {_par_tuple('par', npar)}", "    n = states.shape[0]",
+    head = [f"    src = pad_sources(src, {nsrc})", f"    pt = {_par_tuple('par', npar)}",
+            "    n = states.shape[0]",
             "    cost = np.zeros(n)", "    codes = np.empty(n, np.int64)",
             "    nblocks = (n + BLOCK - 1) // BLOCK"]
     sig = ("(states, nidx, kstep, move, nseed, sensor, draws, stride, steps, dt, eps2, par, "
@@ -962,7 +977,7 @@ def _advance(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, has_noise:
       '    """Chunks c0..c1 of the blocks of lanes one step (or, not moving, their readings)."""',
       *_DERIVED, *_CHUNK_BLOCKS)
     start = len(t.lines)
-    _scratch(t, 1, "S, R, Z, Js, ld, cb, keys, ctrs", d, k, nz, nsrc)
+    _scratch(t, 1, "S, R, Z, Js, ld, cb, keys, ctrs", d, k, nz)
     t(0, "    n = states.shape[0]", "    nsrc = src.shape[0]",
       *[f"    g{q} = goal[{q}]" for q in range(d)],
       *[f"    Qd{q} = Q[{q}, {q}]" for q in range(d)],

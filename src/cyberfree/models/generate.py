@@ -897,14 +897,19 @@ def _cache_root() -> Path:
     return cache_dir() / "kernels"
 
 
-@cache
 def kernels_for(cls: type[CellModel], d: int, k: int, nsrc: int, npar: int) -> ModuleType:
     """The compiled kernels of model class ``cls`` for state dimension ``d``, mode row
     width ``k``, ``nsrc`` sources and ``npar`` step parameters (the generated module of
     :func:`source_text`). A cell of fewer than :data:`MIN_SOURCES` sources gets the module
     of that many, which reads its sources through :func:`pad_sources`."""
+    return _kernels(cls, d, k, max(nsrc, MIN_SOURCES), npar)
+
+
+@cache
+def _kernels(cls: type[CellModel], d: int, k: int, nsrc: int, npar: int) -> ModuleType:
+    """:func:`kernels_for` of a module's own source count: generated, written and loaded
+    once per process."""
     check_protocol(cls)
-    nsrc = max(nsrc, MIN_SOURCES)
     if not 0 <= cls.n_noise <= MAX_DRAWS:
         raise ModelError(f"{cls.__name__}.n_noise must be in 0..{MAX_DRAWS} normal "
                          f"draws per step; got {cls.n_noise}")

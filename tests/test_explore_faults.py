@@ -249,9 +249,10 @@ def test_the_lock_refuses_a_live_writer_and_not_a_killed_one(tmp_path):
                     reason="signal handlers are set in the main thread only")
 def test_a_ctrl_c_a_finaliser_swallowed_stops_the_loop_at_its_next_check(monkeypatch,
                                                                          sigint_raises):
-    """Python prints a KeyboardInterrupt raised in ``__del__`` and goes on (a search once
-    ran to its end that way); the note it leaves is raised at the loop's next check (the
-    engine checks between results), and ends with the block."""
+    """Python prints a KeyboardInterrupt raised in ``__del__`` with its traceback and goes
+    on (a search once ran to its end that way; a Dask future collected as Ctrl-C came
+    printed one): there Ctrl-C is only noted, and raised at the loop's next check (the
+    engine checks between results); the note ends with the block."""
 
     class Interrupts:
         def __del__(self):
@@ -262,8 +263,8 @@ def test_a_ctrl_c_a_finaliser_swallowed_stops_the_loop_at_its_next_check(monkeyp
     swallowed = []
     monkeypatch.setattr(sys, "unraisablehook", lambda u: swallowed.append(u.exc_type))
     with interrupts_noted():
-        Interrupts()  # collected at once: its finaliser swallows the interrupt
-        assert swallowed == [KeyboardInterrupt]
+        Interrupts()  # collected at once: its finaliser raises nothing
+        assert swallowed == []
         with pytest.raises(KeyboardInterrupt):
             raise_if_interrupted()
     raise_if_interrupted()

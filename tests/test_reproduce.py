@@ -102,8 +102,9 @@ def test_interrupted_run_leaves_nothing(tmp_path, monkeypatch):
                     reason="signal handlers are set in the main thread only")
 def test_a_ctrl_c_a_finaliser_swallowed_stops_the_run_at_its_next_step(tmp_path, monkeypatch,
                                                                        sigint_raises):
-    """Python prints a KeyboardInterrupt raised in ``__del__`` and goes on; the run notes
-    it and stops at its next progress step, leaving nothing behind."""
+    """Python prints a KeyboardInterrupt raised in ``__del__`` and goes on; there the run
+    only notes it (nothing is printed) and stops at its next progress step, leaving
+    nothing behind."""
 
     class Interrupts:
         def __del__(self):
@@ -117,11 +118,11 @@ def test_a_ctrl_c_a_finaliser_swallowed_stops_the_run_at_its_next_step(tmp_path,
     def echo(line):
         lines.append(line)
         if len(lines) == 1:
-            Interrupts()  # collected at once: its finaliser swallows the interrupt
+            Interrupts()  # collected at once: its finaliser raises nothing
 
     with pytest.raises(Interrupted):
         run_reproduction(paper_scenario(), tmp_path / "out", quick=True, echo=echo)
-    assert swallowed == [KeyboardInterrupt] and len(lines) == 1, lines
+    assert swallowed == [] and len(lines) == 1, lines
     assert list(tmp_path.iterdir()) == []
 
 

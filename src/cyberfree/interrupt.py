@@ -4,7 +4,8 @@ A long command (a sweep, a reproduction) turns ``KeyboardInterrupt`` into
 :class:`Interrupted`, whose message tells the user what is on disk and how to go on; the
 command line prints that one line and exits 130, the shell's code for SIGINT. Python
 swallows a ``KeyboardInterrupt`` raised inside a finaliser (it prints "Exception ignored in
-…" and goes on), so a long loop also notes Ctrl-C and looks at the note between its steps.
+…" and goes on), so a long loop also notes Ctrl-C and looks at the note between its steps;
+a Ctrl-C that lands in an object's ``__del__`` is only noted.
 """
 
 from __future__ import annotations
@@ -41,7 +42,8 @@ def interrupts_noted() -> Iterator[None]:
 
     def note(signum, frame):
         _noted.set()
-        before(signum, frame)
+        if not _in_finaliser(frame):  # there, Python would print it and go on
+            before(signum, frame)
 
     _noted.clear()
     signal.signal(signal.SIGINT, note)
@@ -50,6 +52,17 @@ def interrupts_noted() -> Iterator[None]:
     finally:
         signal.signal(signal.SIGINT, before)
         _noted.clear()
+
+
+def _in_finaliser(frame) -> bool:
+    """Whether ``frame`` runs inside an object's ``__del__`` (a garbage-collected Dask
+    future's, say), where a raised ``KeyboardInterrupt`` is printed as "Exception ignored"
+    with its traceback: there Ctrl-C is only noted, for the next check."""
+    while frame is not None:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
 
 
 def raise_if_interrupted() -> None:

@@ -117,10 +117,12 @@ def engine(workers: int | None = None, scheduler: str | None = None) -> Iterator
         method = ready_context(_WORKER_MODULES, _WORKER_ENV).get_start_method()
     try:
         with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+            # the workers log nothing of their own (one whose heartbeat meets a scheduler
+            # closed by Ctrl-C would print a traceback): the driver's one line tells
             with environment(_WORKER_ENV), sigint_ignored():
                 cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                        scheduler_port=0, dashboard_address=":0",
-                                       silence_logs=logging.ERROR, env=dict(_WORKER_ENV))
+                                       silence_logs=logging.CRITICAL, env=dict(_WORKER_ENV))
                 client = Client(cluster)
                 from .workers import QuietInterrupt
 

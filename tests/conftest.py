@@ -12,6 +12,18 @@ sys.path.insert(0, str(Path(__file__).parent))
 #: where the tests keep the kernels generated for cell models between runs (gitignored)
 KERNELS = Path(__file__).resolve().parent.parent / ".test-kernels"
 
+#: the files that take longest (a minute to half a minute, most of it in processes they
+#: start), run first: pytest-xdist hands out whole files in their order, two test processes
+#: taking every other one, and one of these started last leaves the other process idle
+#: until it ends. The two that read the quick reproduction go to the same process.
+LONGEST_FIRST = ("test_explore_faults.py", "test_explore.py", "test_references.py",
+                 "test_explore_models.py", "test_reproduce.py", "test_search.py")
+
+
+def pytest_collection_modifyitems(items):
+    order = {name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: order.get(item.path.name, len(order)))
+
 
 @pytest.fixture(scope="session")
 def scn():
@@ -30,6 +42,20 @@ def _shared_kernels(tmp_path_factory):
     link.parent.mkdir(parents=True, exist_ok=True)
     if not link.exists():
         link.symlink_to(KERNELS, target_is_directory=True)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _shared_loops(_shared_kernels, tmp_path_factory):
+    """Under pytest-xdist, the paper cell's loops that most test files run are compiled
+    once, split between the test processes, before their first tests (loops_ahead.py)."""
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    if workers < 2:
+        return
+    from loops_ahead import compile_shared_loops
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CYBERFREE_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+        compile_shared_loops(KERNELS, int(os.environ["PYTEST_XDIST_WORKER"][2:]), workers)
 
 
 @pytest.fixture(autouse=True)

@@ -5,11 +5,13 @@ onto the generic gate library (``gates``), and ABC onto NOR and NOT only (``nor_
 gate set of repressor logic) with the longest input → output path in those gates
 (``logic_depth``). The run sees an anonymous copy of the logic (inputs ``x0…``, outputs
 ``y0…``), so designs that differ only in their sensor or actuator names share one count,
-which is cached for the life of the process.
+which is kept for the life of the process and in the on-disk cache (keyed by the package's
+version, the script and the module: yosys's counts are a function of those).
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib.metadata
 import importlib.util
 import json
@@ -23,6 +25,7 @@ from typing import Any
 
 import networkx as nx
 
+from ..cache import cache_dir
 from ._files import write_text_atomic
 from .logic import LogicDesign
 from .verilog import ToolFailedError, _run, _scratch, _sop_verilog
@@ -145,15 +148,33 @@ def _yosys(modules: Sequence[str], gates: str, workdir: str | os.PathLike[str] |
         return [_read_stats(d, gates) for d in dirs]
 
 
+def _disk_path(package: str, key: tuple[str, str]) -> Path:
+    """Where the counts of one module are kept between runs: a digest of everything they
+    are made from (the package and its version, the script, the module)."""
+    text, gates = key
+    digest = hashlib.sha256(json.dumps([package, _script(gates), text]).encode()).hexdigest()
+    return cache_dir() / "yosys" / f"{digest[:32]}.json"
+
+
+def _from_disk(path: Path) -> dict[str, Any] | None:
+    try:
+        stats = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return stats if isinstance(stats, dict) else None
+
+
 def synthesis_stats_many(
     designs: Sequence[LogicDesign],
     workdir: str | os.PathLike[str] | None = None,
     *,
     gates: str = DEFAULT_GATES,
     timeout: float = 600.0,
+    use_disk: bool = True,
 ) -> list[dict[str, Any] | None]:
-    """:func:`synthesis_stats` of each design, every module not counted yet in this
-    process counted by one yosys process (``timeout`` seconds a module)."""
+    """:func:`synthesis_stats` of each design, every module counted neither in this
+    process nor in the on-disk cache (``use_disk``) counted by one yosys process
+    (``timeout`` seconds a module)."""
     version = yosys_package_version()
     if version is None:
         return [None] * len(designs)
@@ -163,10 +184,21 @@ def synthesis_stats_many(
     keys = [(_anonymous_verilog(d), gates) if d.functions else None for d in designs]
     with _LOCK:
         missing = sorted({k for k in keys if k is not None and k not in _CACHE})
+    if use_disk and missing:
+        kept = {k: _from_disk(_disk_path(package, k)) for k in missing}
+        with _LOCK:
+            _CACHE.update({k: v for k, v in kept.items() if v is not None})
+        missing = [k for k in missing if kept[k] is None]
     if missing:
         counted = _yosys([text for text, _ in missing], gates, workdir, timeout)
         with _LOCK:
             _CACHE.update(zip(missing, counted, strict=True))
+        if use_disk:
+            for key, stats in zip(missing, counted, strict=True):
+                try:
+                    write_text_atomic(_disk_path(package, key), json.dumps(stats))
+                except OSError:
+                    pass  # a read-only cache only costs time
     out: list[dict[str, Any] | None] = []
     for key in keys:
         if key is None:  # no outputs: yosys would optimise the module away
@@ -188,6 +220,7 @@ def synthesis_stats(
     *,
     gates: str = DEFAULT_GATES,
     timeout: float = 600.0,
+    use_disk: bool = True,
 ) -> dict[str, Any] | None:
     """Gate counts of the design's logic from the pinned yosys; None without the package.
 
@@ -196,10 +229,12 @@ def synthesis_stats(
     path of the NOR/NOT netlist), ``flip_flops`` and ``flip_flop_cells`` (the state
     register; 0 and {} without memory, and never among the gates), ``gates``, ``yosys``
     (the version line) and ``yosys_package`` (the pinned package and its version).
-    Counts are cached for the life of the process; :func:`synthesis_stats_many` counts
-    several designs in one yosys process.
+    Counts are kept for the life of the process and, with ``use_disk``, in the on-disk
+    cache (``cache_dir() / "yosys"``); :func:`synthesis_stats_many` counts several designs
+    in one yosys process.
     """
-    return synthesis_stats_many([design], workdir, gates=gates, timeout=timeout)[0]
+    return synthesis_stats_many([design], workdir, gates=gates, timeout=timeout,
+                                use_disk=use_disk)[0]
 
 
 def gate_count(

@@ -11,6 +11,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 #: where the tests keep the kernels generated for cell models between runs (gitignored)
 KERNELS = Path(__file__).resolve().parent.parent / ".test-kernels"
+#: and yosys's gate counts (named by all they are made from; tests that check yosys itself
+#: run it with ``use_disk=False``)
+YOSYS = Path(__file__).resolve().parent.parent / ".test-yosys"
 
 #: the files that take longest (a minute to half a minute, most of it in processes they
 #: start), run first: pytest-xdist hands out whole files in their order, two test processes
@@ -34,14 +37,16 @@ def scn():
 
 @pytest.fixture(scope="session", autouse=True)
 def _shared_kernels(tmp_path_factory):
-    """The private cache's ``kernels`` folder is one kept between runs: a generated file is
-    named by a digest of everything it is made from, so a later run loads what numba
-    compiled for it instead of compiling it again (the rest of the cache stays per run)."""
-    link = tmp_path_factory.getbasetemp() / "cache" / "kernels"
-    KERNELS.mkdir(exist_ok=True)
-    link.parent.mkdir(parents=True, exist_ok=True)
-    if not link.exists():
-        link.symlink_to(KERNELS, target_is_directory=True)
+    """The private cache's ``kernels`` and ``yosys`` folders are ones kept between runs: a
+    generated file or a count is named by a digest of everything it is made from, so a
+    later run loads what numba compiled, or what yosys counted, instead of making it again
+    (the rest of the cache stays per run)."""
+    for kept, name in ((KERNELS, "kernels"), (YOSYS, "yosys")):
+        link = tmp_path_factory.getbasetemp() / "cache" / name
+        kept.mkdir(exist_ok=True)
+        link.parent.mkdir(parents=True, exist_ok=True)
+        if not link.exists():
+            link.symlink_to(kept, target_is_directory=True)
 
 
 @pytest.fixture(scope="session", autouse=True)

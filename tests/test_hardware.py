@@ -280,8 +280,9 @@ def test_case_form_passes_the_same_bench(which, request, tmp_path):
 
 
 @needs_yosys
-def test_gate_counts_from_the_pinned_yosys(small, large):
-    s, big = synthesis_stats(small), synthesis_stats(large)
+def test_gate_counts_from_the_pinned_yosys(small, large, monkeypatch):
+    monkeypatch.setattr(synthesis_module, "_CACHE", {})  # yosys runs here, whatever is kept
+    s, big = synthesis_stats(small, use_disk=False), synthesis_stats(large, use_disk=False)
     # small: a1 = s1_5, a5 = NOR(s1_2, s1_5), a6 = NOR(NOT s1_2, s1_5): 3 gates, 2 deep
     assert (s["nor_gates"], s["logic_depth"]) == (3, 2)
     assert set(s["nor_cells"]) <= {"$_NOR_", "$_NOT_"} and sum(s["nor_cells"].values()) == 3

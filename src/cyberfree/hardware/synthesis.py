@@ -6,7 +6,7 @@ gate set of repressor logic) with the longest input → output path in those gat
 (``logic_depth``). The run sees an anonymous copy of the logic (inputs ``x0…``, outputs
 ``y0…``), so designs that differ only in their sensor or actuator names share one count,
 which is kept for the life of the process and in the on-disk cache (keyed by the package's
-version, the script and the module: yosys's counts are a function of those).
+version, the script, the module and this file's code: the counts are a function of those).
 """
 
 from __future__ import annotations
@@ -148,12 +148,17 @@ def _yosys(modules: Sequence[str], gates: str, workdir: str | os.PathLike[str] |
         return [_read_stats(d, gates) for d in dirs]
 
 
+#: a digest of this file: the counts are read from yosys's output by the code here
+_READER = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+
+
 def _disk_path(package: str, key: tuple[str, str]) -> Path:
     """Where the counts of one module are kept between runs: a digest of everything they
-    are made from (the package and its version, the script, the module)."""
+    are made from (the package and its version, the script, the module, and this file,
+    which reads them from yosys's output)."""
     text, gates = key
-    digest = hashlib.sha256(json.dumps([package, _script(gates), text]).encode()).hexdigest()
-    return cache_dir() / "yosys" / f"{digest[:32]}.json"
+    digest = hashlib.sha256(json.dumps([package, _READER, _script(gates), text]).encode())
+    return cache_dir() / "yosys" / f"{digest.hexdigest()[:32]}.json"
 
 
 def _from_disk(path: Path) -> dict[str, Any] | None:

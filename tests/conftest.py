@@ -15,19 +15,6 @@ KERNELS = Path(__file__).resolve().parent.parent / ".test-kernels"
 #: run it with ``use_disk=False``)
 YOSYS = Path(__file__).resolve().parent.parent / ".test-yosys"
 
-#: the files that take longest (a minute to half a minute, most of it in processes they
-#: start), run first: pytest-xdist hands out whole files in their order, two test processes
-#: taking every other one, and one of these started last leaves the other process idle
-#: until it ends. The two that read the quick reproduction go to the same process.
-LONGEST_FIRST = ("test_explore_faults.py", "test_explore.py", "test_references.py",
-                 "test_explore_models.py", "test_reproduce.py", "test_search.py")
-
-
-def pytest_collection_modifyitems(items):
-    order = {name: k for k, name in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda item: order.get(item.path.name, len(order)))
-
-
 @pytest.fixture(scope="session")
 def scn():
     from cyberfree import paper_scenario

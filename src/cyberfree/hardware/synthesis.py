@@ -161,12 +161,17 @@ def _disk_path(package: str, key: tuple[str, str]) -> Path:
     return cache_dir() / "yosys" / f"{digest.hexdigest()[:32]}.json"
 
 
+#: what a kept count holds (:func:`_read_stats`); a file without them is counted again
+_KEPT = frozenset({"num_cells", "cells", "gates", "nor_gates", "nor_cells", "logic_depth",
+                   "yosys", "flip_flops", "flip_flop_cells"})
+
+
 def _from_disk(path: Path) -> dict[str, Any] | None:
     try:
         stats = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    return stats if isinstance(stats, dict) else None
+    return stats if isinstance(stats, dict) and _KEPT <= set(stats) else None
 
 
 def synthesis_stats_many(

@@ -15,6 +15,7 @@ KERNELS = Path(__file__).resolve().parent.parent / ".test-kernels"
 #: run it with ``use_disk=False``)
 YOSYS = Path(__file__).resolve().parent.parent / ".test-yosys"
 
+
 @pytest.fixture(scope="session")
 def scn():
     from cyberfree import paper_scenario

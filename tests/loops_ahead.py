@@ -23,6 +23,7 @@ from cyberfree.bench import (
     benchmark_policy,
     benchmark_region_policy,
 )
+from cyberfree.models.generate import loop_cached
 from cyberfree.noise import with_noise
 from cyberfree.policies import MemoryPolicy
 from cyberfree.simulate import model_kernels
@@ -87,14 +88,10 @@ JOBS: list[tuple[str, str, Callable[[cf.Scenario], None]]] = [
 
 
 def _compiled(world: cf.Scenario, loop: str) -> bool:
-    """Whether numba's cache holds ``loop`` of the paper cell's module (True where the
-    cache is laid out otherwise: the tests then compile it as they would anyway)."""
+    """Whether numba's cache holds ``loop`` of the paper cell's module (True where it
+    cannot tell: the tests then compile it as they would anyway)."""
     k = world.cell_model.mode_rows(world).shape[1]
-    dispatcher = getattr(model_kernels(world, k), loop)  # a loop renamed fails here
-    try:
-        return Path(dispatcher._cache._cache_file._index_path).exists()
-    except AttributeError:
-        return True
+    return loop_cached(getattr(model_kernels(world, k), loop))  # a loop renamed fails here
 
 
 def compile_shared_loops(kernels: Path, worker: int, workers: int) -> None:

@@ -8,7 +8,6 @@ million trajectories never allocate a million trajectories' worth of states.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from types import ModuleType
@@ -140,13 +139,12 @@ def _rollout_kernel(scn: Scenario, plan: Plan, npar: np.ndarray):
 
 def rollout_compiled(scn: Scenario, policy: Policy) -> bool:
     """Whether the loop :func:`rollout` runs for ``policy`` in the scenario's world is in
-    the on-disk kernel cache already (numba's index for it exists), so a call loads it
-    instead of compiling it. True where it cannot tell (a cache numba lays out otherwise)."""
+    the on-disk kernel cache already (:func:`~cyberfree.models.generate.loop_cached`), so
+    a call loads it instead of compiling it."""
+    from .models.generate import loop_cached
+
     kernel = _rollout_kernel(scn, policy.plan(scn), model_noise(scn)[1])
-    try:
-        return kernel is None or os.path.exists(kernel.loop._cache._cache_file._index_path)
-    except AttributeError:
-        return True
+    return kernel is None or loop_cached(kernel.loop)
 
 
 def rollout(

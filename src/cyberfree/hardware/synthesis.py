@@ -194,8 +194,9 @@ def synthesis_stats_many(
     keys = [(_anonymous_verilog(d), gates) if d.functions else None for d in designs]
     with _LOCK:
         missing = sorted({k for k in keys if k is not None and k not in _CACHE})
-    if use_disk and missing:
-        kept = {k: _from_disk(_disk_path(package, k)) for k in missing}
+    paths = {k: _disk_path(package, k) for k in missing} if use_disk else {}
+    if paths:
+        kept = {k: _from_disk(path) for k, path in paths.items()}
         with _LOCK:
             _CACHE.update({k: v for k, v in kept.items() if v is not None})
         missing = [k for k in missing if kept[k] is None]
@@ -203,10 +204,10 @@ def synthesis_stats_many(
         counted = _yosys([text for text, _ in missing], gates, workdir, timeout)
         with _LOCK:
             _CACHE.update(zip(missing, counted, strict=True))
-        if use_disk:
-            for key, stats in zip(missing, counted, strict=True):
+        for key, stats in zip(missing, counted, strict=True):
+            if key in paths:
                 try:
-                    write_text_atomic(_disk_path(package, key), json.dumps(stats))
+                    write_text_atomic(paths[key], json.dumps(stats))
                 except OSError:
                     pass  # a read-only cache only costs time
     out: list[dict[str, Any] | None] = []

@@ -23,10 +23,9 @@ from cyberfree.bench import (
     benchmark_policy,
     benchmark_region_policy,
 )
-from cyberfree.models.generate import loop_cached
 from cyberfree.noise import with_noise
 from cyberfree.policies import MemoryPolicy
-from cyberfree.simulate import model_kernels
+from cyberfree.simulate import loop_cached, model_kernels
 
 
 def _worlds() -> dict[str, cf.Scenario]:

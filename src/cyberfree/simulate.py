@@ -8,6 +8,7 @@ million trajectories never allocate a million trajectories' worth of states.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from types import ModuleType
@@ -23,7 +24,7 @@ from .scenario import Scenario
 from .sensors import Comparator, sample_states, sensor_pairs
 
 __all__ = ["rollout_with", "RolloutResult", "rollout", "initial_conditions", "model_kernels",
-           "rollout_compiled"]
+           "rollout_compiled", "loop_cached"]
 
 
 def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
@@ -137,12 +138,21 @@ def _rollout_kernel(scn: Scenario, plan: Plan, npar: np.ndarray):
                    f"rollout_{plan.kind}_{'noisy' if noisy else 'quiet'}", None)
 
 
+def loop_cached(loop) -> bool:
+    """Whether numba's on-disk cache holds the compiled loop ``loop`` (a dispatcher of a
+    generated module: its index file exists), so a call loads it instead of compiling it.
+    True where it cannot tell (a cache numba lays out otherwise). It lives here, not in
+    the generator, whose text names every generated module."""
+    try:
+        return os.path.exists(loop._cache._cache_file._index_path)
+    except AttributeError:
+        return True
+
+
 def rollout_compiled(scn: Scenario, policy: Policy) -> bool:
     """Whether the loop :func:`rollout` runs for ``policy`` in the scenario's world is in
-    the on-disk kernel cache already (:func:`~cyberfree.models.generate.loop_cached`), so
-    a call loads it instead of compiling it."""
-    from .models.generate import loop_cached
-
+    the on-disk kernel cache already (:func:`loop_cached`), so a call loads it instead of
+    compiling it."""
     kernel = _rollout_kernel(scn, policy.plan(scn), model_noise(scn)[1])
     return kernel is None or loop_cached(kernel.loop)
 

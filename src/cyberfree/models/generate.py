@@ -34,8 +34,8 @@ import numpy as np
 from ..lanes import PAIRS_PER_STEP
 from .base import CellModel, ModelError
 
-__all__ = ["MAX_DRAWS", "MIN_SOURCES", "kernels_for", "loop_cached", "pad_sources",
-           "pair_stride", "source_text"]
+__all__ = ["MAX_DRAWS", "MIN_SOURCES", "kernels_for", "pad_sources", "pair_stride",
+           "source_text"]
 
 #: most normal draws a model's noise may read per step
 MAX_DRAWS = 8
@@ -889,16 +889,6 @@ def _module_text(name: str) -> str:
     if origin is None or not origin.endswith(".py"):
         return name
     return Path(origin).read_text(encoding="utf-8")
-
-
-def loop_cached(loop) -> bool:
-    """Whether numba's on-disk cache holds the compiled loop ``loop`` (a dispatcher of a
-    generated module: its index file exists), so a call loads it instead of compiling it.
-    True where it cannot tell (a cache numba lays out otherwise)."""
-    try:
-        return os.path.exists(loop._cache._cache_file._index_path)
-    except AttributeError:
-        return True
 
 
 def _cache_root() -> Path:

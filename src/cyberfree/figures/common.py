@@ -25,6 +25,7 @@ import networkx as nx  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.layout_engine import PlaceHolderLayoutEngine  # noqa: E402
 from matplotlib.transforms import Bbox  # noqa: E402
 
 from ..io import atomic_path  # noqa: E402
@@ -215,11 +216,12 @@ def _tight_box(fig: Figure, dpi: float) -> Bbox:
     inches), laid out once: saved with it, a raster is the same file to the byte, and every
     further format skips the layout pass savefig would run again for it. The extents are
     measured without drawing (savefig draws first, without rendering, to the same box)
-    unless a layout engine has to place the axes first."""
+    unless a layout engine has to place the axes first (``fig.tight_layout()`` leaves only
+    a placeholder, which places nothing)."""
     old = fig.dpi
     fig.dpi = dpi
     try:
-        if fig.get_layout_engine() is not None:
+        if not isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine | None):
             fig.draw_without_rendering()
         box = fig.get_tightbbox()
     finally:

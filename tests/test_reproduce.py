@@ -49,9 +49,12 @@ def test_outputs_of_a_quick_reproduction(quick_reproduction):
 
 
 def test_same_seed_same_metrics(quick_reproduction, tmp_path):
+    """The same seed gives the same metrics, also without figures: a run that draws none
+    (``--no-figures``) computes and reports everything else as one that draws them."""
     calls = []
     again = run_reproduction(paper_scenario(), tmp_path / "again", quick=True,
-                             echo=lambda _m: None, bar=lambda *c: calls.append(c))
+                             echo=lambda _m: None, bar=lambda *c: calls.append(c),
+                             figures=False)
     # the bar: every stage from 0 to its end (done = total), and the counts kept for the
     # next run's totals
     ends = {label: done for label, done, total in calls if done == total}
@@ -65,6 +68,12 @@ def test_same_seed_same_metrics(quick_reproduction, tmp_path):
     a.pop("timing")
     b.pop("timing")
     assert a == b
+    assert not (again.out / "figures").exists()
+    html = (again.out / "report.html").read_text()
+    assert "drew no figures" in html and "<figure>" not in html
+    assert "Paper against measured" in html
+    assert sorted(p.name for p in (again.out / "hardware").iterdir()) == \
+        sorted(p.name for p in (quick_reproduction.out / "hardware").iterdir())
 
 
 def test_seed_changes_every_draw():
@@ -134,12 +143,16 @@ def test_reproduction_of_another_cell(tmp_path):
         sources={"positions": [[1.0, 1.0], [4.0, 1.0], [1.0, 4.0], [4.0, 4.0]]},
         goal={"state": [2.5, 3.0, 0.0, 0.0]},
         montecarlo={"n_eval": 60, "n_line_search": 30, "n_projection": 15})
-    rep = run_reproduction(scn, tmp_path / "square", quick=True, echo=lambda _m: None)
-    m = rep.metrics
+    (tmp_path / "square4.toml").write_text(scn.to_toml())
+    out = tmp_path / "square"  # the paper cell's quick run draws the figures: none here
+    res = CliRunner().invoke(main, ["reproduce", "--quick", "--no-figures", "--out", str(out),
+                                    "--scenario", str(tmp_path / "square4.toml")])
+    assert res.exit_code == 0, res.output
+    m = json.loads((out / "metrics.json").read_text())
     assert m["sensors"]["comparators"] == 6 and m["sensors"]["skipped_designs"] == ["low"]
     assert set(m["projections"]) == {"medium", "high"}
     assert set(m["sensing_first"]["projections"]) == {"1,2,3,4", "1,2,3", "1,4"}
-    assert rep.report.is_file()
+    assert (out / "report.html").is_file() and not (out / "figures").exists()
 
 
 def test_stage_bar_totals_come_from_the_last_run():

@@ -91,7 +91,7 @@ def _seeded(scn: Scenario, offset: int | None, quick: bool) -> Scenario:
 def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
                      quick: bool = False, echo: Callable[[str], None] = print,
                      bar: StageBar | None = None,
-                     background_figures: bool = False) -> Reproduction:
+                     background_figures: bool = False, figures: bool = True) -> Reproduction:
     """Run every stage on ``scn`` and write figures, ``metrics.json`` and the report;
     ``echo`` gets a line per stage step, ``bar`` (if given) each stage's steps done and
     expected (``cyberfree reproduce`` draws them as progress bars with an ETA).
@@ -103,13 +103,17 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     for it; a ``quick`` run's few small PNGs are always drawn in process (starting the
     workers would cost more than it saves).
 
+    Without ``figures`` no figure is built: ``metrics.json``, the hardware and the report
+    (its text and tables) are those of a run with them, in the time of the stages alone.
+
     The outputs are assembled in a temporary directory beside ``out`` and moved into place
     at the end, so an interrupted run leaves no half-written report; Ctrl-C raises
     :class:`~cyberfree.interrupt.Interrupted` saying so.
     """
     out = Path(out)
     _check_out(out)
-    if background_figures and not quick:  # the writers' server imports while this does
+    background_figures = background_figures and figures and not quick
+    if background_figures:  # the writers' server imports while this does
         ready_context(_FIGURE_MODULES)
     from .figures import figure_formats  # matplotlib: after the server has started
 
@@ -118,8 +122,9 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     work = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
     try:
         with interrupts_noted(), \
-                figure_formats(*((("png",), 70) if quick else (("png", "svg"), 130))):
-            rep = _run_stages(scn, work, echo, quick, bar, background_figures and not quick)
+                figure_formats(() if not figures else ("png",) if quick else ("png", "svg"),
+                               70 if quick else 130):
+            rep = _run_stages(scn, work, echo, quick, bar, background_figures)
         (work / MARKER).write_text("cyberfree reproduction\n")
         if out.exists():
             shutil.rmtree(out)  # only ever a previous reproduction (checked above)

@@ -159,9 +159,11 @@ def bench(n, repeats, as_json) -> None:
               help="Output directory (created; reused only if it holds a reproduction).")
 @click.option("--seed", type=int, default=None, help="Offset added to every scenario seed.")
 @click.option("--quick", is_flag=True, help="Reduced sizes for a smoke test.")
+@click.option("--no-figures", "no_figures", is_flag=True,
+              help="Build no figures: metrics.json, hardware and report text only.")
 @scenario_option
 @user_errors
-def reproduce(out, seed, quick, scenario) -> None:
+def reproduce(out, seed, quick, no_figures, scenario) -> None:
     """Recompute the paper's results into DIR: figures, metrics.json, report.html."""
     from ..reproduce import OutputDirError, run_reproduction
 
@@ -175,7 +177,8 @@ def reproduce(out, seed, quick, scenario) -> None:
     try:
         with PhaseBar() as bar:  # a bar per stage on stderr, its ETA from the last run
             result = run_reproduction(scn, out, seed=seed, quick=quick, echo=click.echo,
-                                      bar=bar, background_figures=True)
+                                      bar=bar, background_figures=True,
+                                      figures=not no_figures)
     except OutputDirError as err:
         raise InputError(str(err)) from None
     click.echo("\n" + result.summary_text())

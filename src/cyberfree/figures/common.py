@@ -143,7 +143,8 @@ _SETTINGS: ContextVar[tuple[tuple[str, ...], int]] = ContextVar(
 @contextmanager
 def figure_formats(formats: Sequence[str], dpi: int = 130) -> Iterator[None]:
     """Within the block, :func:`save_figure` writes ``formats`` at ``dpi`` unless told
-    otherwise (a smoke-test reproduction writes small PNGs only)."""
+    otherwise (a smoke-test reproduction writes small PNGs only); with no formats,
+    :func:`save_plot` builds nothing and :func:`save_figure` only closes the figure."""
     token = _SETTINGS.set((tuple(formats), int(dpi)))
     try:
         yield
@@ -283,6 +284,9 @@ def save_figure(fig, path: str | Path, formats: Sequence[str] | None = None,
     """Write ``fig`` as ``path.<fmt>`` for each format (default PNG and SVG), atomically;
     close it. Within :func:`figures_in_background` the files are there once the block ends."""
     base, formats, dpi = _targets(path, formats, dpi)
+    if not formats:
+        plt.close(fig)
+        return []
     handed = _hand_over(_write_pickled, lambda: pickle.dumps(fig), base, formats, dpi)
     if handed is not None:
         plt.close(fig)
@@ -297,6 +301,8 @@ def save_plot(path: str | Path, plot: Callable[..., Figure], /, *args: Any,
     :func:`figures_in_background` the writer builds the figure as well as drawing it: only
     ``plot`` (a module-level function) and its inputs cross, so the caller computes on."""
     base, formats, dpi = _targets(path, formats, dpi)
+    if not formats:
+        return []
     handed = _hand_over(_plot_and_write, lambda: pickle.dumps((plot, args, kwargs)), base,
                         formats, dpi)
     if handed is not None:

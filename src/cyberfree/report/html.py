@@ -279,7 +279,7 @@ def _render_html(blocks: list[tuple], figures: dict[str, list[Path]]) -> str:
                     cells.append(f"<td{cls}>{html.escape(c)}</td>")
                 body.append("<tr>" + "".join(cells) + "</tr>")
             out.append(f"<table><tr>{head}</tr>{''.join(body)}</table>")
-        elif kind == "fig" and blk[1] in figures:
+        elif kind == "fig" and figures.get(blk[1]):  # none where no figures were drawn
             out.append(f"<figure>{_img_tag(figures[blk[1]], blk[1])}"
                        f"<figcaption>{html.escape(blk[2])}</figcaption></figure>")
     out.append("</body></html>")
@@ -312,5 +312,7 @@ def write_report(out: Path, metrics: dict, figures: dict[str, list[Path]],
     """Write ``report.html`` (self-contained) and ``report.md`` into ``out``: a
     reproduction's ``metrics`` and its ``figures`` (name → files)."""
     blocks = report_blocks(metrics, scn)
+    if not any(figures.values()):
+        blocks.insert(2, ("p", "This run drew no figures (`cyberfree reproduce --no-figures`)."))
     write_text(out / "report.html", _render_html(blocks, figures))
     write_text(out / "report.md", _render_md(blocks, figures))

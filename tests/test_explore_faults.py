@@ -80,9 +80,11 @@ def last_line(err: str) -> str:
     return err.strip().splitlines()[-1]
 
 
-def test_a_search_after_ctrl_c_and_with_a_killed_worker(files, small, tmp_path):
+def test_a_search_after_ctrl_c_a_killed_worker_and_kill_9(files, small, tmp_path):
     """Ctrl-C of a search: exit 130, its one line counting the budget; the resume survives
-    its only worker killed mid-task and ends with the uninterrupted search's store."""
+    its only worker killed mid-task, then is killed whole (kill -9: only whole tasks kept,
+    its lock left behind, naming it); the next resume ends with the uninterrupted search's
+    store: the same seed, the same store."""
     searched = tmp_path / "uninterrupted"
     explore(small, searched, sensors=SENSORS, actuators=ACTUATORS, workers=1, hardware=False,
             page=False, reference=default_reference(paper_scenario()), search="nsga2",
@@ -101,7 +103,15 @@ def test_a_search_after_ctrl_c_and_with_a_killed_worker(files, small, tmp_path):
     proc = start_cli(cmd)
     wait_stored(proc, out, stored_sets(out) + 1)  # one sensor set per task: the next runs
     os.kill(worker_pids(proc.pid)[0], signal.SIGKILL)
-    code, err, _ = ended(proc)
+    wait_stored(proc, out, stored_sets(out) + 1)  # the replaced worker stores the next
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.communicate()
+    with sqlite3.connect(out / "designs.sqlite") as conn:
+        (n_rows,) = conn.execute("SELECT COUNT(*) FROM designs").fetchone()
+        (marked,) = conn.execute("SELECT COALESCE(SUM(designs), 0) FROM sets").fetchone()
+    assert n_rows == marked < BUDGET  # only whole tasks, and some left to do
+    assert (out / LOCK_FILE).read_text().startswith(f"pid {proc.pid} ")
+    code, err, _ = ended(start_cli(cmd))  # the stale lock does not block it
     assert code == 0, err
     assert rows(out) == rows(searched)
 

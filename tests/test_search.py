@@ -1,5 +1,6 @@
-"""``cyberfree explore --search``: budget, history, determinism, resume after a kill, and the
-bad inputs, on a small space (5 comparators x actuators 1, 4: 31 sensor sets x 3)."""
+"""``cyberfree explore --search``: budget, history, seeds and the bad inputs, on a small
+space (5 comparators x actuators 1, 4: 31 sensor sets x 3). A search killed, interrupted
+and resumed to the uninterrupted store: test_explore_faults.py."""
 
 from __future__ import annotations
 
@@ -10,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from stores import kill_when_stored, run_cli
 
 from cyberfree import paper_scenario
 from cyberfree.cli import main
@@ -65,15 +65,6 @@ def test_search_stores_its_budget_with_a_history(searched):
     assert {1, 2, 4, 8, 16} <= first  # generation 0 holds every singleton
     sets = [m for h in hist for m in h["sensor_sets"]]
     assert len(sets) == len(set(sets)) == data["designs"] // 3
-
-
-def test_same_seed_same_store_and_a_killed_search_resumes_to_it(searched, files, tmp_path):
-    out, _ = searched
-    killed = tmp_path / "killed"
-    cmd = args(files, killed, "--search", "nsga2", "--budget", BUDGET, "--search-seed", 3)
-    kill_when_stored(cmd, killed, sets=7)
-    assert run_cli(cmd) == 0
-    assert rows(killed) == rows(out)
 
 
 def test_another_seed_searches_differently(searched, files, tmp_path):

@@ -143,16 +143,14 @@ def test_reproduction_of_another_cell(tmp_path):
         sources={"positions": [[1.0, 1.0], [4.0, 1.0], [1.0, 4.0], [4.0, 4.0]]},
         goal={"state": [2.5, 3.0, 0.0, 0.0]},
         montecarlo={"n_eval": 60, "n_line_search": 30, "n_projection": 15})
-    (tmp_path / "square4.toml").write_text(scn.to_toml())
-    out = tmp_path / "square"  # the paper cell's quick run draws the figures: none here
-    res = CliRunner().invoke(main, ["reproduce", "--quick", "--no-figures", "--out", str(out),
-                                    "--scenario", str(tmp_path / "square4.toml")])
-    assert res.exit_code == 0, res.output
-    m = json.loads((out / "metrics.json").read_text())
+    rep = run_reproduction(scn, tmp_path / "square", quick=True, echo=lambda _m: None)
+    m = rep.metrics
     assert m["sensors"]["comparators"] == 6 and m["sensors"]["skipped_designs"] == ["low"]
     assert set(m["projections"]) == {"medium", "high"}
     assert set(m["sensing_first"]["projections"]) == {"1,2,3,4", "1,2,3", "1,4"}
-    assert (out / "report.html").is_file() and not (out / "figures").exists()
+    assert rep.report.is_file()
+    assert rep.figures and all((rep.out / "figures" / p.name).is_file()
+                               for paths in rep.figures.values() for p in paths)
 
 
 def test_stage_bar_totals_come_from_the_last_run():
@@ -177,23 +175,33 @@ def test_figures_are_drawn_in_background_only_when_asked_and_never_quick(tmp_pat
 
     seen = []
 
+    from cyberfree.figures.common import _SETTINGS
+
+    seen = []
+
     def stages(scn, work, echo, quick, bar, background):
-        seen.append(background)
+        seen.append((background, _SETTINGS.get()[0]))
         return rp.Reproduction(out=work, metrics={})
 
     monkeypatch.setattr(rp, "_run_stages", stages)
     scn = paper_scenario()
-    for i, (quick, asked) in enumerate([(False, False), (False, True), (True, True)]):
-        run_reproduction(scn, tmp_path / str(i), quick=quick, background_figures=asked)
-    assert seen == [False, True, False]
+    for i, (quick, asked, figures) in enumerate([(False, False, True), (False, True, True),
+                                                 (True, True, True), (False, True, False)]):
+        run_reproduction(scn, tmp_path / str(i), quick=quick, background_figures=asked,
+                         figures=figures)
+    # without figures no writer starts and no format is written
+    assert seen == [(False, ("png", "svg")), (True, ("png", "svg")), (False, ("png",)),
+                    (False, ())]
 
     def refuse(*args, **kwargs):
-        seen.append(kwargs["background_figures"])
+        seen.append((kwargs["background_figures"], kwargs["figures"]))
         raise rp.OutputDirError("--out x: refused here")
 
     monkeypatch.setattr(rp, "run_reproduction", refuse)
     res = CliRunner().invoke(main, ["reproduce", "--out", str(tmp_path / "cli")])
-    assert res.exit_code == 2 and seen[-1] is True
+    assert res.exit_code == 2 and seen[-1] == (True, True)
+    res = CliRunner().invoke(main, ["reproduce", "--no-figures", "--out", str(tmp_path / "cli")])
+    assert res.exit_code == 2 and seen[-1] == (True, False)
 
 
 def test_a_cold_cache_compiles_the_later_stages_loops_in_another_process(monkeypatch):

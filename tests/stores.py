@@ -36,6 +36,15 @@ def stored_sets(store: Path) -> int:
         return 0
 
 
+def stored_rows_and_marked(store: Path) -> tuple[int, int]:
+    """Rows in the store's designs table, and the designs its marked sensor sets hold: equal
+    when only whole tasks were kept."""
+    with sqlite3.connect(store / "designs.sqlite") as conn:
+        (n_rows,) = conn.execute("SELECT COUNT(*) FROM designs").fetchone()
+        (marked,) = conn.execute("SELECT COALESCE(SUM(designs), 0) FROM sets").fetchone()
+    return int(n_rows), int(marked)
+
+
 def wait_stored(proc: subprocess.Popen, store: Path, sets: int, timeout: float = 300) -> None:
     """Return once ``store`` has marked ``sets`` sensor sets; fail if ``proc`` ends first."""
     deadline = time.time() + timeout

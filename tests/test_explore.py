@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from stores import design_rows, kill_when_stored, run_cli, write_inputs
+from stores import design_rows, kill_when_stored, run_cli, stored_rows_and_marked, write_inputs
 
 from cyberfree import paper_scenario
 from cyberfree.cli import main
@@ -210,9 +210,7 @@ def test_kill_9_then_resume_equals_an_uninterrupted_run(files, small, tmp_path):
             "--workers", "1"]
     out = tmp_path / "killed"
     pid = kill_when_stored(["explore", "--out", out, *args], out, sets=1)
-    with sqlite3.connect(out / "designs.sqlite") as conn:
-        (n_rows,) = conn.execute("SELECT COUNT(*) FROM designs").fetchone()
-        (marked,) = conn.execute("SELECT COALESCE(SUM(designs), 0) FROM sets").fetchone()
+    n_rows, marked = stored_rows_and_marked(out)
     assert n_rows == marked  # only whole tasks
     # the killed run's lock file stays behind, naming it; it does not block the next run
     assert (out / "designs.sqlite.lock").read_text().startswith(f"pid {pid} ")

@@ -21,6 +21,7 @@ from stores import (
     CLI,
     design_rows,
     start_cli,
+    stored_rows_and_marked,
     stored_sets,
     wait_stored,
     worker_pids,
@@ -106,9 +107,7 @@ def test_a_search_after_ctrl_c_a_killed_worker_and_kill_9(files, small, tmp_path
     wait_stored(proc, out, stored_sets(out) + 1)  # the replaced worker stores the next
     os.killpg(proc.pid, signal.SIGKILL)
     proc.communicate()
-    with sqlite3.connect(out / "designs.sqlite") as conn:
-        (n_rows,) = conn.execute("SELECT COUNT(*) FROM designs").fetchone()
-        (marked,) = conn.execute("SELECT COALESCE(SUM(designs), 0) FROM sets").fetchone()
+    n_rows, marked = stored_rows_and_marked(out)
     assert n_rows == marked < BUDGET  # only whole tasks, and some left to do
     assert (out / LOCK_FILE).read_text().startswith(f"pid {proc.pid} ")
     code, err, _ = ended(start_cli(cmd))  # the stale lock does not block it

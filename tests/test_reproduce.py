@@ -172,9 +172,6 @@ def test_figures_are_drawn_in_background_only_when_asked_and_never_quick(tmp_pat
     by default (a spawned process imports the caller's main module), and a quick run never
     uses it."""
     import cyberfree.reproduce as rp
-
-    seen = []
-
     from cyberfree.figures.common import _SETTINGS
 
     seen = []

@@ -5,9 +5,17 @@ import re
 import struct
 
 import numpy as np
+import pytest
 
 import cyberfree as cf
-from cyberfree.figures import plot_fsm, plot_policy_map, plot_trajectories, save_figure, save_plot
+from cyberfree.figures import (
+    plot_fsm,
+    plot_policy_map,
+    plot_trajectories,
+    save_figure,
+    save_plot,
+    tight_layout,
+)
 
 
 def test_common_figures_are_written(tmp_path, scn):
@@ -60,28 +68,33 @@ def _titled(scn, pol, _lock):
     return plot_policy_map(scn, pol, title="map")
 
 
-def test_a_saved_raster_is_matplotlibs_tight_crop_to_the_byte(tmp_path, scn):
+@pytest.mark.parametrize("layout", ["figure's", "engine-free"])
+def test_a_saved_raster_is_matplotlibs_tight_crop_to_the_byte(tmp_path, scn, layout):
     """The crop is laid out once for every format; the PNG is still the file
     ``savefig(bbox_inches="tight")`` writes, for a figure whose title and legend reach
-    past its axes."""
+    past its axes, laid out by the figure's ``tight_layout()`` or by the one that leaves
+    no layout engine behind."""
     import matplotlib.pyplot as plt
 
     pol = cf.RasterPolicy(np.array([[1, 2], [3, 4], [5, 6]]), scn.bounds)
 
-    def drawn():
+    def drawn(engine_free=False):
         fig, axes = plt.subplots(1, 2, figsize=(5, 3))
         plot_policy_map(scn, pol, ax=axes[0], title="map")
         axes[1].plot([0, 1], [1, 0], label="a line with a long label")
         axes[1].legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
         fig.suptitle("a title above every axes", y=1.08)
-        fig.tight_layout()
+        if engine_free:
+            assert tight_layout(fig).get_layout_engine() is None
+        else:
+            fig.tight_layout()
         return fig
 
     ref = io.BytesIO()
     fig = drawn()
     fig.savefig(ref, format="png", dpi=90, bbox_inches="tight")
     plt.close(fig)
-    png, svg = save_figure(drawn(), tmp_path / "crop", dpi=90)
+    png, svg = save_figure(drawn(layout == "engine-free"), tmp_path / "crop", dpi=90)
     assert png.read_bytes() == ref.getvalue()
     # the vector file has the same crop: its width in points is the raster's in pixels
     width_px = struct.unpack(">I", png.read_bytes()[16:20])[0]

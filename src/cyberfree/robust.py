@@ -239,7 +239,7 @@ def failure_scores(scn: Scenario, policy: Policy, *, name: str, n: int | None = 
 
 def robustness_figure(curve: dict, title: str = ""):
     """Cost, final distance and KL against the noise level, one line per policy."""
-    from .figures.common import plt
+    from .figures.common import plt, tight_layout
 
     fig, axes = plt.subplots(1, 3, figsize=(11.0, 3.4))
     names = list(dict.fromkeys(r["name"] for r in curve["rows"]))
@@ -256,5 +256,5 @@ def robustness_figure(curve: dict, title: str = ""):
     axes[0].legend(fontsize=7)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    tight_layout(fig)
     return fig

@@ -12,6 +12,7 @@ from .common import (
     plot_trajectories,
     save_figure,
     save_plot,
+    tight_layout,
 )
 
 __all__ = [
@@ -24,4 +25,5 @@ __all__ = [
     "plot_trajectories",
     "save_figure",
     "save_plot",
+    "tight_layout",
 ]

@@ -14,7 +14,7 @@ from matplotlib.patches import Patch
 from ..scenario import Scenario
 from ..synthesis.chattering import ChatteringResult
 from ..synthesis.line_search import ActuationFirstResult, MigProfile
-from .common import MODE_COLORS, plot_fsm, plot_policy_map, plot_trajectories
+from .common import MODE_COLORS, plot_fsm, plot_policy_map, plot_trajectories, tight_layout
 
 __all__ = ["plot_line_search_profile", "plot_chattering", "plot_iterates"]
 
@@ -80,7 +80,7 @@ def plot_line_search_profile(scn: Scenario, profile: MigProfile,
     axes[-1].set_xlabel(f"{profile.axis} along the line {fixed} = {fixed_at:.3f}")
     axes[0].legend(ncol=n_modes, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, 1.45),
                    frameon=False)
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 

@@ -25,7 +25,7 @@ import networkx as nx  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.layout_engine import PlaceHolderLayoutEngine  # noqa: E402
+from matplotlib.layout_engine import PlaceHolderLayoutEngine, TightLayoutEngine  # noqa: E402
 from matplotlib.transforms import Bbox  # noqa: E402
 
 from ..io import atomic_path  # noqa: E402
@@ -169,6 +169,14 @@ def plot_bars(ax, names: Sequence[str], values: Sequence[float | None], title: s
     ax.tick_params(axis="y", labelsize=7)
     ax.set_title(title, fontsize=9)
     ax.margins(y=0.18)
+
+
+def tight_layout(fig: Figure) -> Figure:
+    """``fig.tight_layout()`` that leaves no layout engine on ``fig``: the figure's
+    ``tight_layout`` leaves a placeholder engine, and ``savefig`` draws a figure with any
+    engine once, unrendered, before each format it writes (about a fifth of writing one)."""
+    TightLayoutEngine().execute(fig)
+    return fig
 
 
 #: the background writer of :func:`figures_in_background` and the saves it has pending

@@ -19,7 +19,14 @@ from ..metrics import fsm_nodes
 from ..policies import ContinuousRegionPolicy, Policy
 from ..scenario import Scenario
 from ..sensors import RegionMap
-from .common import MODE_COLORS, decorate_workspace, plot_bars, plot_fsm, plot_trajectories
+from .common import (
+    MODE_COLORS,
+    decorate_workspace,
+    plot_bars,
+    plot_fsm,
+    plot_trajectories,
+    tight_layout,
+)
 from .sensors import plot_regions
 
 __all__ = [
@@ -161,7 +168,7 @@ def sensing_regions_figure(scn: Scenario, rmap: RegionMap,
     if table is not None:
         plot_regions(scn, rmap, axes[2], table=table,
                      title=f"(c) projected onto {projection_name}")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
@@ -176,7 +183,7 @@ def source_locations_figure(scn: Scenario, subsets: Sequence[Sequence[int]]):
         plot_actuator_subset(scn, subset, fig.add_subplot(gs[0, c + 1]),
                              title=f"{len(subset)} actuators: "
                                    f"{{{', '.join(str(a) for a in subset)}}}")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
@@ -225,5 +232,5 @@ def sensing_designs_figure(scn: Scenario, rmap: RegionMap, continuous: Continuou
               "(f) mean final distance", ".3f", highlight_first=True)
     plot_bars(fig.add_subplot(gs[3, 3 * k:4 * k]), names, [e.mean_cost for e in evs],
               "mean episode cost J", ".1f", highlight_first=True)
-    fig.tight_layout()
+    tight_layout(fig)
     return fig

@@ -25,6 +25,7 @@ from .common import (
     plot_fsm,
     plot_policy_map,
     plot_trajectories,
+    tight_layout,
 )
 
 __all__ = [
@@ -193,7 +194,7 @@ def sensor_library_figure(scn: Scenario, single: Sequence[Comparator], set_map: 
     plot_bisectors(scn, classes, fig.add_subplot(bottom[0, 2]),
                    title=f"library: {sum(len(c) for c in classes)} comparators, "
                          f"{len(classes)} distinct")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
@@ -260,7 +261,7 @@ def design_figure(scn: Scenario, name: str, rmap: RegionMap, table: Mapping[int,
         plot_image(diagram_png, ax_dd, title="(c) decision diagram")
         plot_image(circuit_png, ax_c, title="(d) circuit")
     fig.suptitle(f"{name} design" + (f" — {summary}" if summary else ""), fontsize=10)
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
@@ -294,5 +295,5 @@ def designs_figure(scn: Scenario, columns: Sequence[tuple[str, Policy, object]])
               "(e) K-L divergence (nats)", ".3f")
     plot_bars(fig.add_subplot(gs[3, 2 * third:3 * third]), names,
               [e.mean_final_distance for e in evs], "(f) mean final distance", ".3f")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig

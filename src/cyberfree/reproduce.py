@@ -26,11 +26,13 @@ __all__ = ["OutputDirError", "Reproduction", "run_reproduction", "MARKER"]
 MARKER = ".cyberfree-reproduction"
 #: rollouts per policy and noise level of the noisy-world section (a time budget)
 NOISE_ROLLOUTS = 300
-#: what the figures are built from (plot functions and their inputs' classes): the
-#: background writers' fork server imports these once for both writers
+#: what the figures are built from (plot functions and their inputs' classes, and the
+#: scipy module their FSM graphs count nodes with): the background writers' fork server
+#: imports these once for both writers
 _FIGURE_MODULES = ("cyberfree.figures.actuation", "cyberfree.figures.sensing",
                    "cyberfree.figures.sensors", "cyberfree.robust", "cyberfree.hardware",
-                   "cyberfree.synthesis.line_search", "cyberfree.synthesis.chattering")
+                   "cyberfree.synthesis.line_search", "cyberfree.synthesis.chattering",
+                   "scipy.ndimage")
 
 
 class OutputDirError(ValueError):

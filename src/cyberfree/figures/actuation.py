@@ -14,7 +14,14 @@ from matplotlib.patches import Patch
 from ..scenario import Scenario
 from ..synthesis.chattering import ChatteringResult
 from ..synthesis.line_search import ActuationFirstResult, MigProfile
-from .common import MODE_COLORS, plot_fsm, plot_policy_map, plot_trajectories, tight_layout
+from .common import (
+    MODE_COLORS,
+    axes_title,
+    plot_fsm,
+    plot_policy_map,
+    plot_trajectories,
+    tight_layout,
+)
 
 __all__ = ["plot_line_search_profile", "plot_chattering", "plot_iterates"]
 
@@ -71,7 +78,7 @@ def plot_line_search_profile(scn: Scenario, profile: MigProfile,
         n_used = len(np.unique(assigned))
         n_switch = int((np.diff(assigned) != 0).sum())
         label = _LEVELS[j] if j < len(_LEVELS) else f"γ #{j + 1}"
-        ax.set_title(f"{label}: γ = {g:.3g} — {n_used} mode{'s' * (n_used != 1)}, "
+        axes_title(ax, f"{label}: γ = {g:.3g} — {n_used} mode{'s' * (n_used != 1)}, "
                      f"{n_switch} switch{'es' * (n_switch != 1)}",
                      fontsize=9)
         ax.set_ylabel("σ⁰ − γ d⁰")

@@ -21,6 +21,7 @@ from ..scenario import Scenario
 from ..sensors import RegionMap
 from .common import (
     MODE_COLORS,
+    axes_title,
     decorate_workspace,
     plot_bars,
     plot_fsm,
@@ -147,7 +148,7 @@ def plot_actuator_subset(scn: Scenario, subset: Sequence[int], ax=None, *,
         else:
             ax.plot(sx, sy, "o", ms=9, mfc="none", mec="#888888", mew=0.8, ls="none",
                     zorder=6)
-    ax.set_title(title or f"{{{', '.join(str(a) for a in sorted(chosen))}}}", fontsize=9)
+    axes_title(ax, title or f"{{{', '.join(str(a) for a in sorted(chosen))}}}", fontsize=9)
     return fig
 
 

@@ -20,6 +20,7 @@ from ..scenario import Scenario
 from ..sensors import Comparator, RegionMap, bisector
 from .common import (
     MODE_COLORS,
+    axes_title,
     decorate_workspace,
     plot_bars,
     plot_fsm,
@@ -169,7 +170,7 @@ def plot_image(path: str | Path | None, ax, *, title: str | None = None,
         ax.text(0.5, 0.5, missing if p is None else f"see {p.name}", ha="center",
                 va="center", fontsize=8, transform=ax.transAxes)
     if title:
-        ax.set_title(title, fontsize=9)
+        axes_title(ax, title, fontsize=9)
     return ax.figure
 
 
@@ -213,7 +214,7 @@ def plot_decision_diagram(logic, ax, *, title: str | None = None):
     ax.imshow(_figure_image(decision_diagram_figure(logic, colors=MODE_COLORS)))
     ax.set_axis_off()
     if title:
-        ax.set_title(title, fontsize=9)
+        axes_title(ax, title, fontsize=9)
     return ax.figure
 
 
@@ -225,7 +226,7 @@ def plot_circuit(logic, ax, *, title: str | None = None):
     ax.set_axis_off()
     ax.set_aspect("equal")
     if title:
-        ax.set_title(title, fontsize=9)
+        axes_title(ax, title, fontsize=9)
     return ax.figure
 
 

@@ -8,14 +8,8 @@ import numpy as np
 import pytest
 
 import cyberfree as cf
-from cyberfree.figures import (
-    plot_fsm,
-    plot_policy_map,
-    plot_trajectories,
-    save_figure,
-    save_plot,
-    tight_layout,
-)
+from cyberfree import figures
+from cyberfree.figures import plot_fsm, plot_policy_map, plot_trajectories, save_figure, save_plot
 
 
 def test_common_figures_are_written(tmp_path, scn):
@@ -85,7 +79,7 @@ def test_a_saved_raster_is_matplotlibs_tight_crop_to_the_byte(tmp_path, scn, lay
         axes[1].legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
         fig.suptitle("a title above every axes", y=1.08)
         if engine_free:
-            assert tight_layout(fig).get_layout_engine() is None
+            assert figures.tight_layout(fig).get_layout_engine() is None
         else:
             fig.tight_layout()
         return fig

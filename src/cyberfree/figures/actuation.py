@@ -79,8 +79,8 @@ def plot_line_search_profile(scn: Scenario, profile: MigProfile,
         n_switch = int((np.diff(assigned) != 0).sum())
         label = _LEVELS[j] if j < len(_LEVELS) else f"γ #{j + 1}"
         axes_title(ax, f"{label}: γ = {g:.3g} — {n_used} mode{'s' * (n_used != 1)}, "
-                     f"{n_switch} switch{'es' * (n_switch != 1)}",
-                     fontsize=9)
+                       f"{n_switch} switch{'es' * (n_switch != 1)}",
+                   fontsize=9)
         ax.set_ylabel("σ⁰ − γ d⁰")
     fixed = "x" if profile.axis == "y" else "y"
     fixed_at = profile.positions[0, 0 if fixed == "x" else 1]

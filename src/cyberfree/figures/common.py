@@ -174,9 +174,10 @@ def plot_bars(ax, names: Sequence[str], values: Sequence[float | None], title: s
 def axes_title(ax, text: str, **kwargs: Any) -> None:
     """``ax.set_title(text, **kwargs)`` at the top of the axes (y = 1), where matplotlib's
     automatic placement puts it when no tick label or axis label is above the axes: the
-    automatic placement measures the axes' y tick labels again at every draw (about 6 % of
-    drawing the reproduction's figures, the same PNGs)."""
+    automatic placement measures the axes' y tick labels again at every draw (a few percent
+    of drawing the reproduction's figures; the same PNGs)."""
     ax.set_title(text, y=1.0, **kwargs)
+
 
 def tight_layout(fig: Figure) -> Figure:
     """``fig.tight_layout()`` that leaves no layout engine on ``fig``: the figure's

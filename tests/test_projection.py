@@ -138,6 +138,43 @@ def test_iterated_projection_keeps_the_one_pass_table(scn, reference):
     assert d["rounds"] == it.rounds and set(d["table"]) == {str(int(c)) for c in it.codes}
 
 
+@pytest.mark.parametrize("world", ["quiet", "noisy"])
+def test_an_iterated_round_is_a_full_pass_against_the_last_table(scn, reference, world):
+    """Later rounds rerun only the rollouts that read a region whose entry changed; each
+    round's costs are still those of a whole pass against the previous table."""
+    from cyberfree.synthesis.projection import projection_costs
+
+    if world == "noisy":
+        scn = scn.with_changes(noise={"diffusion": 0.01, "sensor": 0.05})
+    it = project(scn, reference, "medium", n_per_region=12, iterate=True, max_rounds=5)
+    assert it.rounds >= 3  # two rounds against region tables: the second reruns a part
+    starts = stratified_starts(scn, it.sensors, 12, scn.seeds.projection)
+    for k in range(1, it.rounds):
+        full, _ = projection_costs(scn, RegionPolicy(it.sensors, dict(it.history[k - 1])),
+                                   it.sensors, it.modes, starts, it.codes)
+        np.testing.assert_array_equal(np.asarray(it.round_costs[k]), full)
+
+
+def test_visits_are_the_region_codes_a_rollout_reads(scn):
+    from cyberfree.simulate import rollout_with
+
+    sens = parse_sensors("medium", scn)
+    codes = np.asarray(region_map(scn, sens).codes, dtype=np.int64)
+    table = {int(c): int(i % 7) for i, c in enumerate(codes)}
+    starts = np.zeros((70, 4))
+    starts[:, :2] = np.random.default_rng(5).uniform(scn.bounds[:, 0], scn.bounds[:, 1], (70, 2))
+    pol = RegionPolicy(sens, table)
+    res = rollout_with(scn, pol, starts, steps=300, goal_delta=0.1, record=True,
+                       visit_codes=codes)
+    read = region_codes(res.positions, scn, sens)
+    for i in range(len(starts)):
+        seen = set(read[i, :res.steps_taken[i]].tolist())  # the states before the goal's
+        bits = {int(c) for j, c in enumerate(codes) if res.visits[i] >> j & 1}
+        assert bits == seen & set(codes.tolist())
+    with pytest.raises(ValueError, match="visit_codes needs a region policy"):
+        rollout_with(scn, FixedMode(1), starts, steps=5, visit_codes=codes)
+
+
 def test_fewer_sensors_show_in_the_numbers(scn, reference):
     """Low (2 sensors) against high (10): fewer regions, lower h, worse cost and distance."""
     evs = {}

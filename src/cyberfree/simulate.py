@@ -48,6 +48,7 @@ class RolloutResult:
     states: np.ndarray | None = None  # (n, steps+1, d)
     actuators: np.ndarray | None = None  # (n, steps) actuator index applied at each step
     memory: np.ndarray | None = None  # (n, steps) memory state read at each step (memory plans)
+    visits: np.ndarray | None = None  # (n,) bit j set: read region code visit_codes[j] while live
 
     @property
     def positions(self) -> np.ndarray:
@@ -149,6 +150,21 @@ def loop_cached(loop) -> bool:
         return True
 
 
+def _visit_bits(plan: Plan, n: int, visit_codes: np.ndarray | None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's code → bit table and the (n,) visits it fills (both empty: none)."""
+    if visit_codes is None:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    codes = np.asarray(visit_codes, dtype=np.int64).reshape(-1)
+    if plan.kind != "region":
+        raise ValueError(f"visit_codes needs a region policy; got a {plan.kind} plan")
+    if len(codes) > 63 or np.any((codes < 0) | (codes >= len(plan.table))):
+        raise ValueError(f"visit_codes must be at most 63 codes in 0..{len(plan.table) - 1}")
+    vbits = np.zeros(len(plan.table), np.int64)
+    vbits[codes] = np.left_shift(np.int64(1), np.arange(len(codes), dtype=np.int64))
+    return vbits, np.zeros(n, np.int64)
+
+
 def rollout_compiled(scn: Scenario, policy: Policy) -> bool:
     """Whether the loop :func:`rollout` runs for ``policy`` in the scenario's world is in
     the on-disk kernel cache already (:func:`loop_cached`), so a call loads it instead of
@@ -195,6 +211,7 @@ def rollout_with(
     inside: tuple[Sequence[Comparator], np.ndarray, np.ndarray] | None = None,
     first_index: int = 0,
     noise_index: np.ndarray | None = None,
+    visit_codes: np.ndarray | None = None,
 ) -> RolloutResult:
     """:func:`rollout` with the options the algorithms use inside: holds, per-trajectory
     overrides, goal mode and noise indices.
@@ -214,6 +231,9 @@ def rollout_with(
         its noise as ``first_index + i``), so a batch split gives the numbers of one call.
     noise_index : the index each trajectory draws its noise as, (n,) (overrides
         ``first_index``): rows that repeat a start with another held mode may share its noise.
+    visit_codes : up to 63 region codes of a region policy: ``visits`` bit j of a trajectory
+        is set when it read code ``visit_codes[j]`` at a step before it finished, so a
+        trajectory that read none of the codes a change touches is unchanged by it.
     """
     plan = policy if isinstance(policy, Plan) else policy.plan(scn)
     d = scn.cell_model.dim
@@ -249,6 +269,7 @@ def rollout_with(
         traj_act = np.empty((0, 1), np.int32)
     memory = plan.kind == "memory"
     mems = np.zeros((n, nsteps) if memory and record else (0, 1), np.int64)
+    vbits, visits = _visit_bits(plan, n, visit_codes)
     noise = noise_of(scn)
     par, npar, stride = model_noise(scn)
     acts = np.ascontiguousarray(plan.acts)
@@ -264,9 +285,10 @@ def rollout_with(
         plan.sens, plan.table, np.ascontiguousarray(scn.source_xy), plan.osens, oinside, acts,
         physical_actuators(scn, acts, noise.fail), plan.cands, hold_arr, scn.goal_state,
         scn.Q, scn.P1, hbox, hist, traj, traj_act, plan.mnext, plan.n_memory, mems,
-        plan.nominal)
+        plan.nominal, vbits, visits)
     return RolloutResult(
         cost=cost, final=final, steps_taken=taken,
         histogram=hist.sum(axis=0) if histogram is not None else None,
         states=traj if record else None, actuators=traj_act if record else None,
-        memory=mems if memory and record else None)
+        memory=mems if memory and record else None,
+        visits=visits if visit_codes is not None else None)

@@ -232,14 +232,14 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
     args = ("starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2, penalty, "
             "nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside, rows, "
             "prows, cands, hold, goal, Q, P1, hbox, hist, traj, traj_act, cost, "
-            "final, taken, mnext, nmem, mems, nominal, lact, lrow")
+            "final, taken, mnext, nmem, mems, nominal, vbits, visits, lact, lrow")
     scratch = ("S, R, Z, Js, keys, acc, hl, live, done_at, ocodes, oacts, ld, cb, co, mem, "
                "cell, s0, dscr" + (", P, Jp, bJ, bA" if policy == "mpc" else "")
                + (", OR" if policy in ("raster", "region") else ""))
     t(0, f"def {name}(starts, nidx, nseed, sensor, draws, stride, steps, goalmode, delta2,",
       "        penalty, nhold, H, dt, eps2, par, raster, rbox, sens, table, src, osens, oinside,",
       "        rows, prows, cands, hold, goal, Q, P1, hbox, hist, traj, traj_act, mnext,",
-      "        nmem, mems, nominal):",
+      "        nmem, mems, nominal, vbits, visits):",
       f'    """{policy} policy in the {"noisy" if noisy else "quiet"} world (see '
       ':func:`cyberfree.simulate.rollout`): blocks of lanes over fixed chunks."""',
       "    n = starts.shape[0]",
@@ -265,6 +265,7 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
       "osame = " + ("per_traj and np.array_equal(osens, sens)"
                     if policy in ("region", "memory") else "False"),
       "do_mems = mems.shape[0] > 0",
+      "do_visits = visits.shape[0] > 0",
       "nxm1 = raster.shape[0] - 1.0",
       "nym1 = raster.shape[1] - 1.0",
       "ny = np.int32(raster.shape[1])",
@@ -312,8 +313,11 @@ def _rollout(t: _Text, d: int, k: int, nz: int, nsrc: int, npar: int, policy: st
           "    block_receptor_noise(ld, nsrc, keys, ctr, sensor)")
     lookup = policy in ("raster", "region")  # a lookup index per lane: cell or code
     index = "cell" if policy == "raster" else "cb"
-    if policy == "region":
-        t(4, "block_codes(ld, sens, cb)")
+    if policy == "region":  # and the regions each live lane reads, as bits (vbits)
+        t(4, "block_codes(ld, sens, cb)",
+          "if do_visits:",
+          "    for lane in range(m):",
+          "        visits[i0 + lane] |= vbits[np.uint32(cb[lane])] if live[lane] else 0")
     elif policy == "memory":  # (code, memory state) -> mode, and the next memory state
         t(4, "block_codes(ld, sens, cb)",
           "if do_mems:",

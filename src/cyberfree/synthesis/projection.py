@@ -35,6 +35,7 @@ from ..sensors import (
     sample_in_sensed,
     sensed_codes,
     sensed_regions,
+    sensor_pairs,
 )
 from ..simulate import RolloutResult, rollout_with
 
@@ -192,18 +193,66 @@ def _group_means(values: np.ndarray, group: np.ndarray, n_groups: int
 
 def mode_rollouts(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
                   modes: np.ndarray, starts: np.ndarray, start_codes: np.ndarray, *,
-                  delta: float, i_max: int, penalty: float) -> RolloutResult:
+                  delta: float, i_max: int, penalty: float, rows: np.ndarray | None = None,
+                  visit_codes: np.ndarray | None = None) -> RolloutResult:
     """The goal-mode rollouts of Alg. 2's inner loop in one call: every start once per mode,
-    in mode-major blocks, the mode held while in the start's own region."""
+    in mode-major blocks, the mode held while in the start's own region. ``rows``: only
+    these of the mode-major rollouts, each as it runs in the whole batch; ``visit_codes``:
+    as for :func:`~cyberfree.simulate.rollout_with`."""
     n = len(starts)
     batch = np.tile(starts, (len(modes), 1))
     b_codes = np.tile(start_codes, len(modes))
     b_modes = np.repeat(modes, n)
     # in a noisy world every mode of a start meets the start's noise: a (start, mode) cost
     # then does not depend on the other candidates (as in a quiet world)
+    nidx = np.tile(np.arange(n, dtype=np.int64), len(modes))
+    if rows is not None:
+        batch, b_codes, b_modes, nidx = batch[rows], b_codes[rows], b_modes[rows], nidx[rows]
     return rollout_with(scn, outside, batch, steps=i_max, goal_delta=delta, penalty=penalty,
-                        inside=(tuple(sensors), b_codes, b_modes),
-                        noise_index=np.tile(np.arange(n, dtype=np.int64), len(modes)))
+                        inside=(tuple(sensors), b_codes, b_modes), noise_index=nidx,
+                        visit_codes=visit_codes)
+
+
+@dataclass(frozen=True, eq=False)
+class _Round:
+    """A round's rollouts against a region table outside (its code → mode array), and the
+    regions each read: the next round reruns only those a changed entry can reach."""
+
+    table: np.ndarray
+    cost: np.ndarray
+    visits: np.ndarray
+
+
+def _round_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
+                 modes: np.ndarray, starts: np.ndarray, codes: np.ndarray, region: np.ndarray,
+                 start_codes: np.ndarray, previous: _Round | None, *, delta: float,
+                 i_max: int, penalty: float) -> tuple[np.ndarray, _Round | None]:
+    """Every (start, mode) rollout's cost against ``outside``, mode-major. Against a region
+    table of ``sensors`` the rollouts record the regions they read; a rollout of
+    ``previous`` that read no region whose entry has changed since (its own region holds
+    its mode either way) is the same rollout, and is not run again (docs/method.md §8.3)."""
+    plan = outside.plan(scn) if isinstance(outside, RegionPolicy) else None
+    if plan is None or len(codes) > 63 or not np.array_equal(plan.sens,
+                                                             sensor_pairs(sensors)):
+        res = mode_rollouts(scn, outside, sensors, modes, starts, start_codes, delta=delta,
+                            i_max=i_max, penalty=penalty)
+        return res.cost, None
+    table = plan.table
+    changed = None if previous is None else np.flatnonzero(previous.table != table)
+    if changed is None or not np.all(np.isin(changed, codes)):
+        res = mode_rollouts(scn, outside, sensors, modes, starts, start_codes, delta=delta,
+                            i_max=i_max, penalty=penalty, visit_codes=codes)
+        return res.cost, _Round(table, res.cost, res.visits)
+    bit = np.left_shift(np.int64(1), np.arange(len(codes), dtype=np.int64))
+    touched = np.bitwise_or.reduce(bit[np.searchsorted(codes, changed)], initial=np.int64(0))
+    own = np.tile(bit[region], len(modes))
+    rows = np.flatnonzero(previous.visits & touched & ~own)
+    cost, visits = previous.cost.copy(), previous.visits.copy()
+    if len(rows):
+        res = mode_rollouts(scn, outside, sensors, modes, starts, start_codes, delta=delta,
+                            i_max=i_max, penalty=penalty, rows=rows, visit_codes=codes)
+        cost[rows], visits[rows] = res.cost, res.visits
+    return cost, _Round(table, cost, visits)
 
 
 def projection_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
@@ -216,6 +265,16 @@ def projection_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparato
     ``outside`` elsewhere (the inner loop of Alg. 2). Returns ``cost`` (R, S) with NaN where
     a region has no starts, and ``counts`` (R,).
     """
+    cost, counts, _ = _projection_round(scn, outside, sensors, modes, starts, codes, None,
+                                        delta=delta, i_max=i_max, penalty=penalty)
+    return cost, counts
+
+
+def _projection_round(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
+                      modes: Sequence[int], starts: np.ndarray, codes: np.ndarray,
+                      previous: _Round | None, *, delta: float, i_max: int, penalty: float
+                      ) -> tuple[np.ndarray, np.ndarray, _Round | None]:
+    """:func:`projection_costs`, and the round's record for the next (:func:`_round_costs`)."""
     starts = np.asarray(starts, dtype=np.float64).reshape(-1, scn.cell_model.dim)
     codes = np.asarray(codes, dtype=np.int64)
     modes_arr = np.asarray(modes, dtype=np.int64)
@@ -226,11 +285,13 @@ def projection_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparato
     known = (len(codes) > 0) & (codes[region_c] == start_codes)
     if not np.all(known):
         raise ValueError("some starts lie in no listed region (codes must cover them)")
-    res = mode_rollouts(scn, outside, sensors, modes_arr, starts, start_codes, delta=delta,
-                        i_max=i_max, penalty=penalty)
+    cost, record = _round_costs(scn, outside, sensors, modes_arr, starts, codes, region_c,
+                                start_codes, previous, delta=delta, i_max=i_max,
+                                penalty=penalty)
     group = np.tile(region_c, n_modes) * n_modes + np.repeat(np.arange(n_modes), n)
-    means, counts = _group_means(res.cost, group, len(codes) * n_modes)
-    return means.reshape(len(codes), n_modes), counts.reshape(len(codes), n_modes)[:, 0]
+    means, counts = _group_means(cost, group, len(codes) * n_modes)
+    return (means.reshape(len(codes), n_modes), counts.reshape(len(codes), n_modes)[:, 0],
+            record)
 
 
 def _argmin_table(codes: np.ndarray, modes: tuple[int, ...], cost: np.ndarray) -> dict[int, int]:
@@ -290,9 +351,10 @@ def project(scn: Scenario, reference: Policy, sensors: str | Sequence[str | Comp
     outside: Policy = reference
     counts = np.zeros(len(codes), np.int64)
     converged = False
+    record = None
     for _ in range(max_rounds if iterate else 1):
-        cost, counts = projection_costs(scn, outside, sens, cand, s, codes, delta=delta,
-                                        i_max=i_max, penalty=penalty)
+        cost, counts, record = _projection_round(scn, outside, sens, cand, s, codes, record,
+                                                 delta=delta, i_max=i_max, penalty=penalty)
         if tables:  # inside r the previous table's own mode, outside the previous table
             own.append(_own_cost(cost, counts, codes, cand, tables[-1]))
         table = _argmin_table(codes, cand, cost)

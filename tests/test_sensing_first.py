@@ -155,6 +155,43 @@ def test_sweeps_converge_deterministically_to_a_local_optimum(scn):
 
 # -- actuator subsets ----------------------------------------------------------------------
 
+@pytest.mark.parametrize("world", ["quiet", "noisy"])
+def test_a_search_repeated_from_the_regions_it_read_is_skipped_exactly(scn, world,
+                                                                       monkeypatch):
+    """A region's search whose rollouts read no region moved since is not run again; the
+    sweeps are those of running every search (each rollout made to read every region)."""
+    import cyberfree.synthesis.sensing_first as sf
+
+    if world == "noisy":  # noise small enough for the sweeps to settle: searches repeat
+        scn = scn.with_changes(noise={"diffusion": 1e-8, "sensor": 1e-6})
+    kw = dict(n_per_region=10, seed=5, lattice=1.0, max_sweeps=8)
+    calls = []
+    real = sf._location_rollouts
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sf, "_location_rollouts", counted)
+    sensors = parse_sensors("medium", scn)
+    skipped = continuous_region_policy(scn, sensors, **kw)
+    n_skipped = len(calls)
+
+    def reads_all(*args, **kwargs):
+        calls.append(1)
+        res = real(*args, **kwargs)
+        if res.visits is not None:
+            res.visits[:] = -1
+        return res
+
+    monkeypatch.setattr(sf, "_location_rollouts", reads_all)
+    calls.clear()
+    every = continuous_region_policy(scn, sensors, **kw)
+    assert every.sweeps == 3 and n_skipped < len(calls)
+    assert skipped.to_dict() == every.to_dict()
+    assert dict(skipped.region_costs) == dict(every.region_costs)
+
+
 def test_parse_actuators(scn):
     assert parse_actuators("1,2,3;1,4", scn) == ((1, 2, 3), (1, 4))
     assert parse_actuators(" 4 , 1 ; 1,4 ;6", scn) == ((1, 4), (6,))

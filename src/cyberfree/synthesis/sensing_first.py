@@ -33,7 +33,7 @@ from ..sensors import (
     region_map,
     sample_in_regions,
 )
-from ..simulate import rollout_with
+from ..simulate import RolloutResult, rollout_with
 
 __all__ = [
     "ActuatorError",
@@ -147,15 +147,24 @@ def region_location_costs(scn: Scenario, policy: ContinuousRegionPolicy, code: i
     location inside the region). Fixed horizon tf, cost ``Σ dt·ℓ + m`` (docs/method.md §1). Returns
     shape (K,), or (K, N) per-start costs with ``per_start=True``.
     """
+    res = _location_rollouts(scn, policy, code, starts, candidates)
+    costs = res.cost.reshape(len(res.cost) // len(starts), len(starts))
+    return costs if per_start else costs.mean(axis=1)
+
+
+def _location_rollouts(scn: Scenario, policy: ContinuousRegionPolicy, code: int,
+                       starts: np.ndarray, candidates: np.ndarray,
+                       visit_codes: np.ndarray | None = None) -> RolloutResult:
+    """The rollouts of :func:`region_location_costs`, candidate-major (and, with
+    ``visit_codes``, the regions each read: :func:`~cyberfree.simulate.rollout_with`)."""
     starts = np.ascontiguousarray(np.asarray(starts, dtype=np.float64).reshape(-1, 4))
     cand = np.ascontiguousarray(np.asarray(candidates, dtype=np.float64).reshape(-1, 2))
     if len(starts) == 0 or len(cand) == 0:
         raise ValueError("need at least one start and one candidate location")
     n, k = len(starts), len(cand)
-    res = rollout_with(scn, policy, np.tile(starts, (k, 1)),
-                       inside=(policy.sensors, np.full(n * k, code), np.repeat(cand, n, axis=0)))
-    costs = res.cost.reshape(k, n)
-    return costs if per_start else costs.mean(axis=1)
+    return rollout_with(scn, policy, np.tile(starts, (k, 1)),
+                        inside=(policy.sensors, np.full(n * k, code), np.repeat(cand, n, axis=0)),
+                        visit_codes=visit_codes)
 
 
 def _lattice(bounds: np.ndarray, spacing: float) -> np.ndarray:
@@ -346,30 +355,58 @@ def continuous_region_policy(
         f"mean cost {history[0]:.3f}")
     converged = False
     sweeps = 0
+    # a region's search is a function of its start, its step sizes and the locations of the
+    # regions its candidates' rollouts read: one that read no region moved since, from where
+    # it ended (it did not move), is the same search, and is not run again
+    track = nreg <= 63 and len(codes) == len(set(codes.tolist()))
+    visit_codes = codes if track else None
+    bit = np.left_shift(np.int64(1), np.arange(nreg if track else 0, dtype=np.int64))
+    moved_at = np.full(nreg, -1, np.int64)  # the search in which a region last moved
+    last: dict[int, tuple[int, int, LocationSearch]] = {}  # r -> (search, reads, outcome)
+    searches = 0
     for sweep in range(1, max_sweeps + 1):
         sweeps = sweep
         largest = 0.0
         evaluations = 0
+        repeated = 0
+        full = sweep == 1 or lattice_every_sweep
         for r in range(nreg):
             pol = _policy(sensors, codes, xy)
             code = int(codes[r])
+            prev = last.get(r) if sweep > 2 or lattice_every_sweep else None
+            if prev is not None and not any(moved_at[q] > prev[0] for q in range(nreg)
+                                            if prev[1] & bit[q]):
+                found = prev[2]
+                repeated += found.evaluations
+            else:
+                reads = [np.int64(0)]
 
-            def cost(points, pol=pol, code=code, r=r):
-                return region_location_costs(scn, pol, code, per_region[r], points)
+                def cost(points, pol=pol, code=code, r=r, reads=reads):
+                    res = _location_rollouts(scn, pol, code, per_region[r], points,
+                                             visit_codes)
+                    if track:
+                        reads[0] |= np.bitwise_or.reduce(res.visits, initial=np.int64(0))
+                    return res.cost.reshape(-1, len(per_region[r])).mean(axis=1)
 
-            full = sweep == 1 or lattice_every_sweep
-            found = search_location(cost, xy[r], bounds, lattice=coarse if full else None,
-                                    step=lattice / 2.0 if full else local_step,
-                                    min_step=min_step)
+                found = search_location(cost, xy[r], bounds, lattice=coarse if full else None,
+                                        step=lattice / 2.0 if full else local_step,
+                                        min_step=min_step)
+                if track and found.cost >= found.start_cost:
+                    last[r] = (searches, int(reads[0] & ~bit[r]), found)
+                else:
+                    last.pop(r, None)
             evaluations += found.evaluations
             if found.cost < found.start_cost:
                 largest = max(largest, float(np.hypot(*(np.asarray(found.best) - xy[r]))))
                 xy[r] = found.best
+                moved_at[r] = searches
+            searches += 1
         region_cost = region_costs(xy)
         history.append(float(region_cost.mean()))
         moves.append(largest)
         say(f"  sweep {sweep}: mean cost {history[-1]:.3f}, largest move {largest:.4f} "
-            f"({evaluations} candidate locations)")
+            f"({evaluations} candidate locations"
+            + (f", {repeated} as in the sweep before" if repeated else "") + ")")
         if largest <= tol:
             converged = True
             break

@@ -79,6 +79,18 @@ def test_candidate_costs_do_not_depend_on_the_thread_count(scn, low_case):
 
 # -- the location search -------------------------------------------------------------------
 
+def test_compass_neighbours_are_clipped_distinct_and_in_compass_order():
+    from cyberfree.synthesis.sensing_first import _neighbours
+
+    inside = _neighbours(np.array([2.0, 3.0]), 0.5, BOUNDS)
+    np.testing.assert_array_equal(inside, [[1.5, 2.5], [1.5, 3.0], [1.5, 3.5], [2.0, 2.5],
+                                           [2.0, 3.5], [2.5, 2.5], [2.5, 3.0], [2.5, 3.5]])
+    # at the corner (0, 6) five points clip onto the corner itself or onto an edge point
+    corner = _neighbours(np.array([0.0, 6.0]), 0.5, BOUNDS)
+    np.testing.assert_array_equal(corner, [[0.0, 5.5], [0.5, 5.5], [0.5, 6.0]])
+    assert _neighbours(np.array([0.0, 6.0]), 0.0, BOUNDS).shape == (0, 2)
+
+
 def test_search_finds_a_planted_optimum():
     target = np.array([2.7183, 1.4142])
 

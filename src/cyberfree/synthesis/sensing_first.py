@@ -177,15 +177,20 @@ def _lattice(bounds: np.ndarray, spacing: float) -> np.ndarray:
     return np.column_stack([gx.ravel(), gy.ravel()])
 
 
+_COMPASS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+
+
 def _neighbours(centre: np.ndarray, step: float, bounds: np.ndarray) -> np.ndarray:
-    """The 8 compass points at ``step`` around ``centre``, clipped to D, centre dropped."""
-    off = np.array([[-1, -1], [-1, 0], [-1, 1], [0, -1], [0, 1], [1, -1], [1, 0], [1, 1]])
-    pts = centre + step * off
-    pts[:, 0] = np.clip(pts[:, 0], *bounds[0])
-    pts[:, 1] = np.clip(pts[:, 1], *bounds[1])
-    keep = np.any(pts != centre, axis=1)
-    _, first = np.unique(pts[keep], axis=0, return_index=True)
-    return pts[keep][np.sort(first)]
+    """The 8 compass points at ``step`` around ``centre``, clipped to D, centre and repeats
+    dropped (at a corner of D several clip to one point), in compass order."""
+    cx, cy = (float(v) for v in centre)
+    (x0, x1), (y0, y1) = bounds.tolist()
+    distinct: dict[tuple[float, float], None] = {}  # first occurrences, in order
+    for i, j in _COMPASS:  # in Python: eight points cost less than numpy's calls
+        p = (min(max(cx + step * i, x0), x1), min(max(cy + step * j, y0), y1))
+        if p != (cx, cy):
+            distinct.setdefault(p)
+    return np.array(list(distinct), dtype=np.float64).reshape(-1, 2)
 
 
 @dataclass(frozen=True)

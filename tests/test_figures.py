@@ -94,3 +94,31 @@ def test_a_saved_raster_is_matplotlibs_tight_crop_to_the_byte(tmp_path, scn, lay
     width_px = struct.unpack(">I", png.read_bytes()[16:20])[0]
     width_pt = float(re.search(rb'width="([0-9.]+)pt"', svg.read_bytes()).group(1))
     assert abs(width_pt / 72 - width_px / 90) < 2 / 90
+
+
+def test_fsm_edges_draw_as_networkx_draws_them():
+    """The FSM edges skip the data-limits update networkx's ``add_patch`` makes; the panel
+    sets its own limits, so the raster is networkx's own to the byte."""
+    import networkx as nx
+    from matplotlib.figure import Figure
+
+    from cyberfree.figures.common import draw_fsm_edges
+
+    g = nx.DiGraph([(0, 1), (1, 2), (2, 0), (1, 3)])
+    layout = {0: (0.5, 0.5), 1: (2.5, 1.0), 2: (1.0, 3.0), 3: (3.5, 5.5)}
+
+    def png(draw) -> bytes:
+        fig = Figure(figsize=(2, 3))
+        ax = fig.add_subplot()
+        draw(ax)
+        ax.set_xlim(0, 4)
+        ax.set_ylim(0, 6)
+        assert "_update_patch_limits" not in vars(ax)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=80)
+        return buf.getvalue()
+
+    ours = png(lambda ax: draw_fsm_edges(g, layout, ax))
+    theirs = png(lambda ax: nx.draw_networkx_edges(g, layout, ax=ax, width=0.6, alpha=0.5,
+                                                   arrowsize=6, edge_color="#444444"))
+    assert ours == theirs

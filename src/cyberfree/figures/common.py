@@ -126,14 +126,33 @@ def plot_fsm(scn: Scenario, policy: Policy, states: np.ndarray, ax=None, *,
             g.add_edge(int(u), int(v))
     layout = {k: (cx[k], cy[k]) for k in g.nodes}
     sizes = 30 + 200 * (counts[list(g.nodes)] / counts.max())
-    nx.draw_networkx_edges(g, layout, ax=ax, width=0.6, alpha=0.5, arrowsize=6,
-                           edge_color="#444444")
+    draw_fsm_edges(g, layout, ax)
     nx.draw_networkx_nodes(g, layout, ax=ax, node_size=sizes, edgecolors="k", linewidths=0.5,
                            node_color=[MODE_COLORS.get(int(node_mode[k]), "#7f7f7f")
                                        for k in g.nodes])
     decorate_workspace(ax, scn, title, sources=False)
     ax.set_axis_on()
     return fig
+
+
+def draw_fsm_edges(g: nx.DiGraph, layout: dict, ax) -> None:
+    """The FSM's transitions as networkx arrows on ``ax``, whose limits the caller sets
+    (:func:`decorate_workspace`). networkx adds each arrow with ``ax.add_patch``, which
+    widens the data limits by the arrow's path: shrunk to its nodes by bisection in
+    display space, a third of building an FSM panel, for limits no panel uses. The axes'
+    limits update is switched off for the call (an instance attribute shadowing
+    matplotlib's ``Axes._update_patch_limits``; were it renamed, only the time would
+    change). The same figures, to the byte."""
+    ax._update_patch_limits = _no_limits
+    try:
+        nx.draw_networkx_edges(g, layout, ax=ax, width=0.6, alpha=0.5, arrowsize=6,
+                               edge_color="#444444")
+    finally:
+        del ax._update_patch_limits
+
+
+def _no_limits(_patch) -> None:
+    """What an added patch does to the data limits within :func:`draw_fsm_edges`."""
 
 
 _SETTINGS: ContextVar[tuple[tuple[str, ...], int]] = ContextVar(

@@ -23,6 +23,7 @@ from .common import (
     MODE_COLORS,
     axes_title,
     decorate_workspace,
+    draw_fsm_edges,
     plot_bars,
     plot_fsm,
     plot_trajectories,
@@ -122,8 +123,7 @@ def plot_continuous_fsm(scn: Scenario, policy: ContinuousRegionPolicy, states: n
     goal = scn.goal_state[:2]
     loc = np.array([policy.locations.get(int(c), goal) for c in uniq], dtype=float)
     layout = {k: (cx[k], cy[k]) for k in g.nodes}
-    nx.draw_networkx_edges(g, layout, ax=ax, width=0.6, alpha=0.5, arrowsize=6,
-                           edge_color="#444444")
+    draw_fsm_edges(g, layout, ax)
     nx.draw_networkx_nodes(g, layout, ax=ax, node_size=30 + 200 * counts / counts.max(),
                            node_color=location_rgb(scn, loc), edgecolors="k", linewidths=0.5)
     decorate_workspace(ax, scn, title, sources=False)

@@ -418,3 +418,32 @@ def test_export_design(small, tmp_path):
     assert paths["testbench"].read_text() == testbench(small)
     for key in ("decision_diagram", "circuit"):
         ET.parse(paths[key])
+
+
+def test_sop_covers_are_kept_on_disk_and_read_back(tmp_path, monkeypatch):
+    """A cover SOPform computed is kept under the cache (like the gate counts), read back
+    as the same products without SOPform, and computed again when its file is unreadable."""
+    import sympy
+
+    from cyberfree.hardware import logic
+
+    monkeypatch.setenv("CYBERFREE_CACHE", str(tmp_path))
+    monkeypatch.setattr(logic, "_SOP", {})
+    syms = sympy.symbols("s0:4")
+    on, off = [0b0011, 0b0111, 0b1011], [0b0000, 0b1000, 0b0101]
+    first = logic._sop_over_support(on, off, (0, 1, 2, 3), syms)
+    kept = list((tmp_path / "sop").glob("*.json"))
+    assert len(kept) == 1 and first
+    real = logic.SOPform
+
+    def refused(*args, **kwargs):
+        raise AssertionError("SOPform ran for a kept cover")
+
+    logic._SOP.clear()
+    monkeypatch.setattr(logic, "SOPform", refused)
+    assert logic._sop_over_support(on, off, (0, 1, 2, 3), syms) == first
+    kept[0].write_text("{", encoding="utf-8")
+    logic._SOP.clear()
+    monkeypatch.setattr(logic, "SOPform", real)
+    assert logic._sop_over_support(on, off, (0, 1, 2, 3), syms) == first
+    assert logic._sop_from_disk(kept[0]) is not None  # written again

@@ -21,11 +21,15 @@ irredundant, and every design is verified on every occurring code.
 
 from __future__ import annotations
 
+import hashlib
 import itertools
+import json
 import keyword
 import re
 from collections.abc import Iterable, Mapping, Sequence
+from contextlib import suppress
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
@@ -33,6 +37,9 @@ import numpy as np
 import sympy
 from sympy.logic import SOPform
 from sympy.logic.boolalg import And, BooleanFalse, BooleanTrue, Not, Or
+
+from ..cache import cache_dir
+from ._files import write_text_atomic
 
 MAX_LOGIC_SENSORS = 16
 """Most sensors a design's logic is built for: its truth table has 2^sensors rows (the
@@ -553,20 +560,51 @@ def _sop_over_support(
     if on_p & off_p:
         raise ValueError("support does not separate on-set from off-set")
     syms = [symbols[i] for i in support]
-    key = (tuple(s.name for s in syms), frozenset(on_p), frozenset(off_p))
-    expr = _SOP.get(key)
-    if expr is None:
-        dc = [list(b) for b in itertools.product((0, 1), repeat=k)
-              if b not in on_p and b not in off_p]
-        expr = _keep(_SOP, key, SOPform(syms, [list(b) for b in sorted(on_p)], dc))
-    index = {s: i for s, i in zip(syms, support, strict=True)}
-    return _products_from_expr(expr, index)
+    names = tuple(s.name for s in syms)
+    key = (names, frozenset(on_p), frozenset(off_p))
+    cover = _SOP.get(key)
+    if cover is None:
+        path = _sop_path(names, on_p, off_p)
+        cover = _sop_from_disk(path)
+        if cover is None:
+            dc = [list(b) for b in itertools.product((0, 1), repeat=k)
+                  if b not in on_p and b not in off_p]
+            expr = SOPform(syms, [list(b) for b in sorted(on_p)], dc)
+            local = {s: j for j, s in enumerate(syms)}
+            cover = tuple(tuple((lit.sensor, lit.positive) for lit in p.literals)
+                          for p in _products_from_expr(expr, local))
+            with suppress(OSError):
+                write_text_atomic(path, json.dumps({"cover": cover}))
+        _keep(_SOP, key, cover)
+    return [Product(tuple(Literal(support[j], positive) for j, positive in term))
+            for term in cover]
 
 
-#: SOPform's cover by variables and projected on- and off-set, as computed in this process:
+#: SOPform's cover (terms of (variable position, positive) literals, in SOPform's order) by
+#: variables and projected on- and off-set, as computed in this process or read from disk:
 #: the same sensors' actuators minimised for two stages (the sensors stage's design and the
 #: noisy world's rebuilt one) or over the same support twice cost it once
-_SOP: dict[tuple, sympy.Basic] = {}
+_SOP: dict[tuple, tuple[tuple[tuple[int, bool], ...], ...]] = {}
+
+#: what a kept cover is computed by: sympy's version and this file
+_SOP_MAKER = hashlib.sha256(f"sympy {sympy.__version__}".encode()
+                            + Path(__file__).read_bytes()).hexdigest()[:16]
+
+
+def _sop_path(names: tuple[str, ...], on_p: set, off_p: set) -> Path:
+    """Where a cover is kept between runs, like the gate counts (docs/method.md §9.1): a
+    digest of the variables, the projected on- and off-set and what computes the cover."""
+    blob = json.dumps([_SOP_MAKER, names, sorted(on_p), sorted(off_p)])
+    return cache_dir() / "sop" / f"{hashlib.sha256(blob.encode()).hexdigest()[:32]}.json"
+
+
+def _sop_from_disk(path: Path) -> tuple[tuple[tuple[int, bool], ...], ...] | None:
+    """A kept cover, or None (absent, unreadable or malformed: computed again)."""
+    try:
+        cover = json.loads(path.read_text(encoding="utf-8"))["cover"]
+        return tuple(tuple((int(j), bool(pos)) for j, pos in term) for term in cover)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def _cost(products: Sequence[Product]) -> tuple[int, int]:

@@ -576,7 +576,8 @@ def _sop_over_support(
             with suppress(OSError):
                 write_text_atomic(path, json.dumps({"cover": cover}))
         _keep(_SOP, key, cover)
-    return [Product(tuple(Literal(support[j], positive) for j, positive in term))
+    return [Product(tuple(sorted((Literal(support[j], positive) for j, positive in term),
+                                 key=lambda lit: lit.sensor)))
             for term in cover]
 
 

@@ -24,7 +24,8 @@ from .scenario import Scenario
 from .sensors import Comparator, sample_states, sensor_pairs
 
 __all__ = ["rollout_with", "RolloutResult", "rollout", "initial_conditions", "model_kernels",
-           "rollout_compiled", "loop_cached"]
+           "rollout_compiled", "loop_cached", "visit_bits",
+           "MAX_VISIT_CODES"]
 
 
 def initial_conditions(scn: Scenario, n: int, seed: int) -> np.ndarray:
@@ -150,6 +151,10 @@ def loop_cached(loop) -> bool:
         return True
 
 
+#: most region codes one rollout's ``visits`` (an int64 of bits) records
+MAX_VISIT_CODES = 63
+
+
 def _visit_bits(plan: Plan, n: int, visit_codes: np.ndarray | None
                 ) -> tuple[np.ndarray, np.ndarray]:
     """The kernel's code → bit table and the (n,) visits it fills (both empty: none)."""
@@ -158,11 +163,18 @@ def _visit_bits(plan: Plan, n: int, visit_codes: np.ndarray | None
     codes = np.asarray(visit_codes, dtype=np.int64).reshape(-1)
     if plan.kind != "region":
         raise ValueError(f"visit_codes needs a region policy; got a {plan.kind} plan")
-    if len(codes) > 63 or np.any((codes < 0) | (codes >= len(plan.table))):
-        raise ValueError(f"visit_codes must be at most 63 codes in 0..{len(plan.table) - 1}")
+    if len(codes) > MAX_VISIT_CODES or np.any((codes < 0) | (codes >= len(plan.table))):
+        raise ValueError(f"visit_codes must be at most {MAX_VISIT_CODES} codes in "
+                         f"0..{len(plan.table) - 1}")
     vbits = np.zeros(len(plan.table), np.int64)
-    vbits[codes] = np.left_shift(np.int64(1), np.arange(len(codes), dtype=np.int64))
+    vbits[codes] = visit_bits(len(codes))
     return vbits, np.zeros(n, np.int64)
+
+
+def visit_bits(k: int) -> np.ndarray:
+    """``1 << j`` for j < k (int64): the bit of a rollout's ``visits`` that stands for
+    ``visit_codes[j]`` (:func:`rollout_with`)."""
+    return np.left_shift(np.int64(1), np.arange(k, dtype=np.int64))
 
 
 def rollout_compiled(scn: Scenario, policy: Policy) -> bool:

@@ -25,7 +25,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..policies import Policy, RegionPolicy
+from ..policies import Plan, Policy, RegionPolicy
 from ..scenario import Scenario
 from ..sensors import (
     Comparator,
@@ -37,7 +37,7 @@ from ..sensors import (
     sensed_regions,
     sensor_pairs,
 )
-from ..simulate import RolloutResult, rollout_with
+from ..simulate import MAX_VISIT_CODES, RolloutResult, rollout_with, visit_bits
 
 __all__ = ["ProjectionResult", "RegionTable", "project", "candidate_modes", "stratified_starts",
            "projection_costs", "mode_rollouts"]
@@ -191,7 +191,7 @@ def _group_means(values: np.ndarray, group: np.ndarray, n_groups: int
     return means, counts
 
 
-def mode_rollouts(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
+def mode_rollouts(scn: Scenario, outside: Policy | Plan, sensors: Sequence[Comparator],
                   modes: np.ndarray, starts: np.ndarray, start_codes: np.ndarray, *,
                   delta: float, i_max: int, penalty: float, rows: np.ndarray | None = None,
                   visit_codes: np.ndarray | None = None) -> RolloutResult:
@@ -232,24 +232,24 @@ def _round_costs(scn: Scenario, outside: Policy, sensors: Sequence[Comparator],
     ``previous`` that read no region whose entry has changed since (its own region holds
     its mode either way) is the same rollout, and is not run again (docs/method.md §8.3)."""
     plan = outside.plan(scn) if isinstance(outside, RegionPolicy) else None
-    if plan is None or len(codes) > 63 or not np.array_equal(plan.sens,
-                                                             sensor_pairs(sensors)):
-        res = mode_rollouts(scn, outside, sensors, modes, starts, start_codes, delta=delta,
-                            i_max=i_max, penalty=penalty)
+    if plan is None or len(codes) > MAX_VISIT_CODES or not np.array_equal(
+            plan.sens, sensor_pairs(sensors)):
+        res = mode_rollouts(scn, outside if plan is None else plan, sensors, modes, starts,
+                            start_codes, delta=delta, i_max=i_max, penalty=penalty)
         return res.cost, None
     table = plan.table
     changed = None if previous is None else np.flatnonzero(previous.table != table)
     if changed is None or not np.all(np.isin(changed, codes)):
-        res = mode_rollouts(scn, outside, sensors, modes, starts, start_codes, delta=delta,
+        res = mode_rollouts(scn, plan, sensors, modes, starts, start_codes, delta=delta,
                             i_max=i_max, penalty=penalty, visit_codes=codes)
         return res.cost, _Round(table, res.cost, res.visits)
-    bit = np.left_shift(np.int64(1), np.arange(len(codes), dtype=np.int64))
+    bit = visit_bits(len(codes))
     touched = np.bitwise_or.reduce(bit[np.searchsorted(codes, changed)], initial=np.int64(0))
     own = np.tile(bit[region], len(modes))
     rows = np.flatnonzero(previous.visits & touched & ~own)
     cost, visits = previous.cost.copy(), previous.visits.copy()
     if len(rows):
-        res = mode_rollouts(scn, outside, sensors, modes, starts, start_codes, delta=delta,
+        res = mode_rollouts(scn, plan, sensors, modes, starts, start_codes, delta=delta,
                             i_max=i_max, penalty=penalty, rows=rows, visit_codes=codes)
         cost[rows], visits[rows] = res.cost, res.visits
     return cost, _Round(table, cost, visits)

@@ -33,7 +33,7 @@ from ..sensors import (
     region_map,
     sample_in_regions,
 )
-from ..simulate import RolloutResult, rollout_with
+from ..simulate import MAX_VISIT_CODES, RolloutResult, rollout_with, visit_bits
 
 __all__ = [
     "ActuatorError",
@@ -363,9 +363,9 @@ def continuous_region_policy(
     # a region's search is a function of its start, its step sizes and the locations of the
     # regions its candidates' rollouts read: one that read no region moved since, from where
     # it ended (it did not move), is the same search, and is not run again
-    track = nreg <= 63  # one bit a region
+    track = nreg <= MAX_VISIT_CODES  # one bit a region
     visit_codes = codes if track else None
-    bit = np.left_shift(np.int64(1), np.arange(nreg if track else 0, dtype=np.int64))
+    bit = visit_bits(nreg if track else 0)
     moved_at = np.full(nreg, -1, np.int64)  # the search in which a region last moved
     last: dict[int, tuple[int, int, LocationSearch]] = {}  # r -> (search, reads, outcome)
     searches = 0

@@ -165,6 +165,49 @@ def test_sweeps_converge_deterministically_to_a_local_optimum(scn):
         assert c[0] == pytest.approx(a.region_costs[int(code)])
 
 
+def test_scored_once_rolls_out_each_distinct_point_once():
+    from cyberfree.synthesis.sensing_first import _scored_once
+
+    seen = []
+
+    def cost(points):
+        seen.append(points.copy())
+        return points[:, 0] * 10.0 + points[:, 1]
+
+    remembered = _scored_once(cost)
+    a = np.array([[0.5, 1.0], [0.25, 2.0], [0.5, 1.0]])
+    assert remembered(a).tolist() == [6.0, 4.5, 6.0]
+    b = np.array([[0.25, 2.0], [1.0, 1.0]])
+    assert remembered(b).tolist() == [4.5, 11.0]
+    assert [p.tolist() for p in seen] == [[[0.5, 1.0], [0.25, 2.0]], [[1.0, 1.0]]]
+    assert remembered(a[:1]).tolist() == [6.0] and len(seen) == 2
+
+
+def test_a_quiet_search_scores_each_point_once_with_the_same_outcome(scn, monkeypatch):
+    """In a quiet world a candidate's cost is its own: points a compass search returns to
+    are answered from memory, and the sweeps are those that roll every candidate out."""
+    import cyberfree.synthesis.sensing_first as sf
+
+    kw = dict(n_per_region=10, seed=5, lattice=1.0, max_sweeps=8)
+    sensors = parse_sensors("medium", scn)
+    rolled = []
+    real = sf._location_rollouts
+
+    def counted(scn_, pol, code, starts, points, *args):
+        rolled.append(len(points))
+        return real(scn_, pol, code, starts, points, *args)
+
+    monkeypatch.setattr(sf, "_location_rollouts", counted)
+    once = continuous_region_policy(scn, sensors, **kw)
+    n_once = sum(rolled)
+    monkeypatch.setattr(sf, "_scored_once", lambda cost: cost)
+    rolled.clear()
+    every = continuous_region_policy(scn, sensors, **kw)
+    assert n_once < sum(rolled)
+    assert once.to_dict() == every.to_dict()
+    assert dict(once.region_costs) == dict(every.region_costs)
+
+
 # -- actuator subsets ----------------------------------------------------------------------
 
 @pytest.mark.parametrize("world", ["quiet", "noisy"])

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ..noise import noise_of
 from ..policies import ContinuousRegionPolicy
 from ..scenario import Scenario
 from ..sensors import (
@@ -191,6 +192,24 @@ def _neighbours(centre: np.ndarray, step: float, bounds: np.ndarray) -> np.ndarr
         if p != (cx, cy):
             distinct.setdefault(p)
     return np.array(list(distinct), dtype=np.float64).reshape(-1, 2)
+
+
+def _scored_once(cost: Callable[[np.ndarray], np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
+    """``cost`` that rolls out each distinct point once and answers repeats from memory: a
+    compass search that moves scores again 3 to 5 of its new neighbours (the centre it left
+    and that centre's neighbours). Exact where a point's cost is its own whatever else is in
+    the batch, as in a quiet world; noise draws follow a trajectory's place in the batch."""
+    known: dict[tuple[float, float], float] = {}
+
+    def remembered(points: np.ndarray) -> np.ndarray:
+        keys = [(float(x), float(y)) for x, y in np.asarray(points, np.float64).reshape(-1, 2)]
+        new = list(dict.fromkeys(k for k in keys if k not in known))
+        if new:
+            known.update(zip(new, np.asarray(cost(np.array(new)), np.float64).tolist(),
+                             strict=True))
+        return np.array([known[k] for k in keys], dtype=np.float64)
+
+    return remembered
 
 
 @dataclass(frozen=True)
@@ -369,6 +388,7 @@ def continuous_region_policy(
     moved_at = np.full(nreg, -1, np.int64)  # the search in which a region last moved
     last: dict[int, tuple[int, int, LocationSearch]] = {}  # r -> (search, reads, outcome)
     searches = 0
+    quiet = noise_of(scn).quiet  # a candidate's cost is its own: each scored once a search
     for sweep in range(1, max_sweeps + 1):
         sweeps = sweep
         largest = 0.0
@@ -393,7 +413,8 @@ def continuous_region_policy(
                         reads[0] |= np.bitwise_or.reduce(res.visits, initial=np.int64(0))
                     return res.cost.reshape(-1, len(per_region[r])).mean(axis=1)
 
-                found = search_location(cost, xy[r], bounds, lattice=coarse if full else None,
+                found = search_location(_scored_once(cost) if quiet else cost, xy[r], bounds,
+                                        lattice=coarse if full else None,
                                         step=lattice / 2.0 if full else local_step,
                                         min_step=min_step)
                 if track and found.cost >= found.start_cost:

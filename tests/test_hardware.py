@@ -423,27 +423,25 @@ def test_export_design(small, tmp_path):
 def test_sop_covers_are_kept_on_disk_and_read_back(tmp_path, monkeypatch):
     """A cover SOPform computed is kept under the cache (like the gate counts), read back
     as the same products without SOPform, and computed again when its file is unreadable."""
-    import sympy
-
     from cyberfree.hardware import logic
 
     monkeypatch.setenv("CYBERFREE_CACHE", str(tmp_path))
     monkeypatch.setattr(logic, "_SOP", {})
-    syms = sympy.symbols("s0:4")
+    names = ("s0", "s1", "s2", "s3")
     on, off = [0b0011, 0b0111, 0b1011], [0b0000, 0b1000, 0b0101]
-    first = logic._sop_over_support(on, off, (0, 1, 2, 3), syms)
+    first = logic._sop_over_support(on, off, (0, 1, 2, 3), names)
     kept = list((tmp_path / "sop").glob("*.json"))
     assert len(kept) == 1 and first
-    real = logic.SOPform
+    real = logic._sopform
 
     def refused(*args, **kwargs):
         raise AssertionError("SOPform ran for a kept cover")
 
     logic._SOP.clear()
-    monkeypatch.setattr(logic, "SOPform", refused)
-    assert logic._sop_over_support(on, off, (0, 1, 2, 3), syms) == first
+    monkeypatch.setattr(logic, "_sopform", refused)
+    assert logic._sop_over_support(on, off, (0, 1, 2, 3), names) == first
     kept[0].write_text("{", encoding="utf-8")
     logic._SOP.clear()
-    monkeypatch.setattr(logic, "SOPform", real)
-    assert logic._sop_over_support(on, off, (0, 1, 2, 3), syms) == first
+    monkeypatch.setattr(logic, "_sopform", real)
+    assert logic._sop_over_support(on, off, (0, 1, 2, 3), names) == first
     assert logic._sop_from_disk(kept[0]) is not None  # written again

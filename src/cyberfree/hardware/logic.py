@@ -22,6 +22,7 @@ irredundant, and every design is verified on every occurring code.
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import itertools
 import json
 import keyword
@@ -31,15 +32,15 @@ from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy
-from sympy.logic import SOPform
-from sympy.logic.boolalg import And, BooleanFalse, BooleanTrue, Not, Or
 
 from ..cache import cache_dir
 from ._files import write_text_atomic
+
+if TYPE_CHECKING:  # sympy is imported where a cover is computed (most are kept on disk)
+    import sympy
 
 MAX_LOGIC_SENSORS = 16
 """Most sensors a design's logic is built for: its truth table has 2^sensors rows (the
@@ -333,16 +334,17 @@ class ActuatorLogic:
 
     def expression(self, variables: Sequence[str]) -> sympy.Basic:
         """The SOP as a sympy Boolean expression over the given variable names."""
+        import sympy
+
         syms = [sympy.Symbol(v) for v in variables]
         if not self.terms:
             return sympy.false
         products = [
-            And(
-                *[syms[lit.sensor] if lit.positive else Not(syms[lit.sensor]) for lit in t.literals]
-            )
+            sympy.And(*[syms[lit.sensor] if lit.positive else sympy.Not(syms[lit.sensor])
+                        for lit in t.literals])
             for t in self.terms
         ]
-        return Or(*products)
+        return sympy.Or(*products)
 
     def evaluate(self, codes: np.ndarray) -> np.ndarray:
         """Enable value (bool) for each code, from the product terms."""
@@ -486,6 +488,9 @@ def _sop_text(a: ActuatorLogic, labels: Sequence[str]) -> str:
 
 def _products_from_expr(expr: sympy.Basic, index: Mapping[sympy.Symbol, int]) -> list[Product]:
     """Turn an SOPform result (Or of Ands of literals, or a constant) into products."""
+    from sympy import Symbol
+    from sympy.logic.boolalg import And, BooleanFalse, BooleanTrue, Not, Or
+
     if isinstance(expr, BooleanFalse):
         return []
     if isinstance(expr, BooleanTrue):
@@ -498,7 +503,7 @@ def _products_from_expr(expr: sympy.Basic, index: Mapping[sympy.Symbol, int]) ->
         for lit in lits_expr:
             if isinstance(lit, Not):
                 lits.append(Literal(index[lit.args[0]], False))
-            elif isinstance(lit, sympy.Symbol):
+            elif isinstance(lit, Symbol):
                 lits.append(Literal(index[lit], True))
             else:
                 raise TypeError(f"SOPform returned a non-SOP term: {term}")
@@ -550,8 +555,22 @@ def _project(code: int, support: Sequence[int]) -> list[int]:
     return [(code >> i) & 1 for i in support]
 
 
+def _sopform(names: Sequence[str], minterms: list[list[int]], dontcares: list[list[int]]
+             ) -> tuple[tuple[tuple[int, bool], ...], ...]:
+    """sympy's ``SOPform`` over variables ``names``: its cover as terms of (variable
+    position, positive) literals, in SOPform's order."""
+    from sympy import Symbol
+    from sympy.logic import SOPform
+
+    syms = [Symbol(v) for v in names]
+    expr = SOPform(syms, minterms, dontcares)
+    local = {s: j for j, s in enumerate(syms)}
+    return tuple(tuple((lit.sensor, lit.positive) for lit in p.literals)
+                 for p in _products_from_expr(expr, local))
+
+
 def _sop_over_support(
-    on: Sequence[int], off: Sequence[int], support: tuple[int, ...], symbols: Sequence[sympy.Symbol]
+    on: Sequence[int], off: Sequence[int], support: tuple[int, ...], variables: Sequence[str]
 ) -> list[Product]:
     """SOPform over the support's variables, every unseen projected code a don't-care."""
     k = len(support)
@@ -559,8 +578,7 @@ def _sop_over_support(
     off_p = {tuple(_project(c, support)) for c in off}
     if on_p & off_p:
         raise ValueError("support does not separate on-set from off-set")
-    syms = [symbols[i] for i in support]
-    names = tuple(s.name for s in syms)
+    names = tuple(variables[i] for i in support)
     key = (names, frozenset(on_p), frozenset(off_p))
     cover = _SOP.get(key)
     if cover is None:
@@ -569,10 +587,7 @@ def _sop_over_support(
         if cover is None:
             dc = [list(b) for b in itertools.product((0, 1), repeat=k)
                   if b not in on_p and b not in off_p]
-            expr = SOPform(syms, [list(b) for b in sorted(on_p)], dc)
-            local = {s: j for j, s in enumerate(syms)}
-            cover = tuple(tuple((lit.sensor, lit.positive) for lit in p.literals)
-                          for p in _products_from_expr(expr, local))
+            cover = _sopform(names, [list(b) for b in sorted(on_p)], dc)
             with suppress(OSError):
                 write_text_atomic(path, json.dumps({"cover": cover}))
         _keep(_SOP, key, cover)
@@ -588,7 +603,7 @@ def _sop_over_support(
 _SOP: dict[tuple, tuple[tuple[tuple[int, bool], ...], ...]] = {}
 
 #: what a kept cover is computed by: sympy's version and this file
-_SOP_MAKER = hashlib.sha256(f"sympy {sympy.__version__}".encode()
+_SOP_MAKER = hashlib.sha256(f"sympy {importlib.metadata.version('sympy')}".encode()
                             + Path(__file__).read_bytes()).hexdigest()[:16]
 
 
@@ -658,7 +673,7 @@ def _minimised_products(
     on: np.ndarray,
     off: np.ndarray,
     n: int,
-    symbols: Sequence[sympy.Symbol],
+    variables: Sequence[str],
     *,
     full_limit: int,
     slack: int,
@@ -683,7 +698,7 @@ def _minimised_products(
             candidates.append(full)
         best: list[Product] | None = None
         for sup in candidates:
-            products = _sop_over_support(on.tolist(), off.tolist(), sup, symbols)
+            products = _sop_over_support(on.tolist(), off.tolist(), sup, variables)
             if best is None or _cost(products) < _cost(best):
                 best = products
         assert best is not None
@@ -711,7 +726,7 @@ def _minimised_products(
         sub_on = on[((on >> v) & 1) == b]
         sub_off = off[((off >> v) & 1) == b]
         for p in _minimised_products(
-            sub_on, sub_off, n, symbols, full_limit=full_limit, slack=slack, budget=budget
+            sub_on, sub_off, n, variables, full_limit=full_limit, slack=slack, budget=budget
         ):
             lits = tuple(sorted((*p.literals, Literal(v, bool(b))), key=lambda x: x.sensor))
             products.append(Product(lits))
@@ -729,12 +744,11 @@ def minimise_actuator(
     """Minimised SOP for enable ``a<mode>``: best SOPform cover over candidate supports."""
     codes = np.asarray(truth.codes, dtype=np.int64)
     modes = np.asarray([truth.table[int(c)] for c in codes], dtype=np.int64)
-    symbols = [sympy.Symbol(v) for v in truth.variables]
     products = _minimised_products(
         codes[modes == mode],
         codes[modes != mode],
         truth.n_inputs,
-        symbols,
+        truth.variables,
         full_limit=full_limit,
         slack=slack,
         budget=budget,

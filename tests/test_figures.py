@@ -58,6 +58,59 @@ def test_figures_in_background_are_the_figures_drawn_here(tmp_path, scn):
     assert (tmp_path / "local.png").read_bytes() == (tmp_path / "here.png").read_bytes()
 
 
+BY_NAME = """
+import sys
+from pathlib import Path
+import numpy as np
+import cyberfree as cf
+from cyberfree.figures import figures_in_background, save_plot
+from cyberfree.hardware import design_from_policy, export_design
+from cyberfree.scenario import paper_scenario
+
+if __name__ == "__main__":
+    out = Path(sys.argv[1])
+    scn = paper_scenario()
+    pol = cf.RasterPolicy(np.array([[1, 2], [3, 4], [5, 6]]), scn.bounds)
+    logic = design_from_policy(["1/2", "1/3"], [0, 1, 3], {0: 1, 1: 2, 3: 1}, [1, 2])
+    with figures_in_background(1):
+        save_plot(out / "named", "common.plot_policy_map", scn, pol, title="map",
+                  formats=["png"])
+        export_design(logic, out / "hw")
+    drawing = [m for m in ("matplotlib", "schemdraw", "sbol3") if m in sys.modules]
+    print("loaded:", ",".join(drawing) or "none")
+"""
+
+
+def test_figures_and_drawings_handed_over_by_name_load_no_matplotlib_here(tmp_path, scn):
+    """A plot named under cyberfree.figures is imported, built and drawn by the writer; a
+    hardware export's diagrams and SBOL3 document are made there too: the caller loads none
+    of matplotlib, schemdraw or sbol3, and every file is there when the block ends, the
+    figure the same PNG as the function's drawn here."""
+    import subprocess
+    import sys
+
+    from cyberfree.hardware import EXPORT_FILES
+
+    script = tmp_path / "by_name.py"
+    script.write_text(BY_NAME, encoding="utf-8")
+    run = subprocess.run([sys.executable, str(script), str(tmp_path)], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split() == ["loaded:", "none"]
+    pol = cf.RasterPolicy(np.array([[1, 2], [3, 4], [5, 6]]), scn.bounds)
+    here = save_plot(tmp_path / "here", "common.plot_policy_map", scn, pol, title="map",
+                     formats=["png"])
+    assert (tmp_path / "named.png").read_bytes() == here[0].read_bytes()
+    assert sorted(p.name for p in (tmp_path / "hw").iterdir()) == sorted(EXPORT_FILES.values())
+
+
+def test_an_unknown_plot_name_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="no plot function 'sensors.nothing'"):
+        save_plot(tmp_path / "x", "sensors.nothing")
+    with pytest.raises(ValueError, match="no plot function 'nothing'"):
+        save_plot(tmp_path / "x", "nothing")
+
+
 def _titled(scn, pol, _lock):
     return plot_policy_map(scn, pol, title="map")
 

@@ -172,7 +172,7 @@ def test_figures_are_drawn_in_background_only_when_asked_and_never_quick(tmp_pat
     by default (a spawned process imports the caller's main module), and a quick run never
     uses it."""
     import cyberfree.reproduce as rp
-    from cyberfree.figures.common import _SETTINGS
+    from cyberfree.figures.writer import _SETTINGS
 
     seen = []
 

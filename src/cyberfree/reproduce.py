@@ -14,6 +14,7 @@ from multiprocessing.process import BaseProcess
 from pathlib import Path
 
 from .api import controller_policy
+from .figures.writer import figure_formats, figures_in_background, save_plot
 from .interrupt import Interrupted, interrupts_noted, raise_if_interrupted, sigint_ignored
 from .io import write_json
 from .metrics import evaluate, ideal_evaluation, ideal_reference
@@ -27,12 +28,13 @@ MARKER = ".cyberfree-reproduction"
 #: rollouts per policy and noise level of the noisy-world section (a time budget)
 NOISE_ROLLOUTS = 300
 #: what the figures are built from (plot functions and their inputs' classes, and the
-#: scipy module their FSM graphs count nodes with): the background writers' fork server
-#: imports these once for both writers
+#: scipy module their FSM graphs count nodes with) and the hardware's drawings and SBOL3
+#: documents are made with: the background writers' fork server imports these once for
+#: both writers (this process imports none of the drawing ones)
 _FIGURE_MODULES = ("cyberfree.figures.actuation", "cyberfree.figures.sensing",
                    "cyberfree.figures.sensors", "cyberfree.robust", "cyberfree.hardware",
-                   "cyberfree.synthesis.line_search", "cyberfree.synthesis.chattering",
-                   "scipy.ndimage")
+                   "cyberfree.hardware.diagrams", "sbol3", "cyberfree.synthesis.line_search",
+                   "cyberfree.synthesis.chattering", "scipy.ndimage")
 
 
 class OutputDirError(ValueError):
@@ -100,7 +102,7 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
 
     With ``background_figures`` a full run's figures are built and drawn by two
     low-priority worker processes while the stages compute
-    (:func:`~cyberfree.figures.figures_in_background`; they import the caller's main
+    (:func:`~cyberfree.figures.writer.figures_in_background`; they import the caller's main
     module, so a script needs ``if __name__ == "__main__":``). ``cyberfree reproduce`` asks
     for it; a ``quick`` run's few small PNGs are always drawn in process (starting the
     workers would cost more than it saves).
@@ -117,8 +119,6 @@ def run_reproduction(scn: Scenario, out: str | Path, *, seed: int | None = None,
     background_figures = background_figures and figures and not quick
     if background_figures:  # the writers' server imports while this does
         ready_context(_FIGURE_MODULES)
-    from .figures import figure_formats  # matplotlib: after the server has started
-
     scn = _seeded(scn, seed, quick)
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.partial-"))
@@ -291,7 +291,6 @@ def _kernels_ahead(scn: Scenario) -> Iterator[BaseProcess | None]:
 
 def _run_stages(scn: Scenario, work: Path, echo: Callable[[str], None], quick: bool = False,
                 bar: StageBar | None = None, background: bool = False) -> Reproduction:
-    from .figures import figures_in_background
     from .report import write_report
     from .report.comparison import paper_comparison
     from .stages import actuation_first, sensing_first, sensors
@@ -382,8 +381,6 @@ def _controllers_stage(scn: Scenario, fig_dir: Path, progress: Callable[[str], N
                        ) -> tuple[dict, dict[str, list[Path]]]:
     """The ideal controllers (each its own reference), the SAC-style MPC and the null policy
     (both against the discrete MPC)."""
-    from .figures import plot_policy_map, plot_trajectories, save_plot
-
     evs = []
     for name in ("mpc", "mpc-continuous"):
         progress(f"{name}: {scn.montecarlo.n_eval} rollouts")
@@ -395,8 +392,8 @@ def _controllers_stage(scn: Scenario, fig_dir: Path, progress: Callable[[str], N
     figures = {}
     for ev in evs:
         figures[f"trajectories_{ev.name}"] = save_plot(
-            fig_dir / f"trajectories_{ev.name}", plot_trajectories, scn, ev.states,
+            fig_dir / f"trajectories_{ev.name}", "common.plot_trajectories", scn, ev.states,
             title=f"{ev.name}: {ev.n} trajectories")
-    figures["policy_zero"] = save_plot(fig_dir / "policy_zero", plot_policy_map, scn,
+    figures["policy_zero"] = save_plot(fig_dir / "policy_zero", "common.plot_policy_map", scn,
                                        controller_policy("zero"), title="null policy σ0")
     return {ev.name: ev.to_dict() for ev in evs}, figures

@@ -1,4 +1,5 @@
-"""Worker processes that start ready: a fork server that imported the callers' modules once.
+"""Worker processes that start ready: a fork server that imported the callers' modules once;
+and work handed to such processes while the caller goes on (:func:`in_background`).
 
 A spawned worker imports what it needs itself (matplotlib and the plot modules are about
 2 s of CPU, Dask and the scoring code about 1.3 s); forked from a server that imported them
@@ -12,12 +13,16 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-from collections.abc import Iterator, Mapping, Sequence
+import pickle
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
+from contextvars import ContextVar
 from multiprocessing import forkserver
 from multiprocessing.context import BaseContext
+from typing import Any
 
-__all__ = ["environment", "ready_context"]
+__all__ = ["environment", "hand_over", "in_background", "ready_context"]
 
 #: the environment the running fork server was started with (None: no server started here)
 _server_env: dict[str, str] | None = None
@@ -61,3 +66,53 @@ def ready_context(preload: Sequence[str], env: Mapping[str, str] | None = None
             forkserver.ensure_running()
             _server_env = dict(os.environ)
     return ctx
+
+
+#: the processes of :func:`in_background` and the jobs handed to them
+_BACKGROUND: ContextVar[tuple[ProcessPoolExecutor, list[Future]] | None] = ContextVar(
+    "background", default=None)
+
+
+@contextmanager
+def in_background(workers: int, preload: Sequence[str],
+                  initializer: Callable[[], None] | None = None) -> Iterator[None]:
+    """Within the block, :func:`hand_over` gives jobs to ``workers`` processes started from
+    the fork server (importing ``preload``, :func:`ready_context`), which run them while
+    the caller goes on; on leaving, every job has run (a failed one raises here). The
+    processes import the caller's main module, as spawned ones do: a script needs
+    ``if __name__ == "__main__":``."""
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1; got {workers}")
+    pool = ProcessPoolExecutor(workers, mp_context=ready_context(preload),
+                               initializer=initializer)
+    pending: list[Future] = []
+    token = _BACKGROUND.set((pool, pending))
+    try:
+        yield
+        for job in pending:
+            job.result()
+    finally:
+        _BACKGROUND.reset(token)
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def hand_over(job: Callable[..., Any], /, *args: Any) -> bool:
+    """Give ``job(*args)`` to the processes of the enclosing :func:`in_background` block;
+    False (the caller runs it) outside one, or when ``job`` and ``args`` do not pickle
+    (they are pickled here, so that is known now rather than when the block ends)."""
+    background = _BACKGROUND.get()
+    if background is None:
+        return False
+    try:
+        blob = pickle.dumps((job, args))
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return False
+    pool, pending = background
+    pending.append(pool.submit(_run_pickled, blob))
+    return True
+
+
+def _run_pickled(blob: bytes) -> None:
+    """A background process's job: ``job(*args)`` from their pickle."""
+    job, args = pickle.loads(blob)
+    job(*args)

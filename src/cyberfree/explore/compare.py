@@ -85,8 +85,8 @@ def compare_stores(first: str | Path, second: str | Path, *,
                {"store": names[1], **b_rec, "front_designs": int(len(b)),
                 "hypervolume": hv(b), "dominated_by_other": dominated_count(b, a)}]}
     if figure is not None:
-        from ..figures.common import save_figure
         from ..figures.tables import compare_figure
+        from ..figures.writer import save_figure
 
         fig = compare_figure({names[0]: a, names[1]: b}, a_objs,
                              [OBJECTIVES[o][1] for o in a_objs])

@@ -545,8 +545,8 @@ def _report(store: Store, scn: Scenario, space: DesignSpace, objs: Sequence[str]
         **store.table_record(),
         "named": named, "baselines": baselines, **more, "groups": groups})
     if page:
-        from ..figures.common import save_figure
         from ..figures.explore import front_figure
+        from ..figures.writer import save_figure
         from .page import write_page
 
         fig = front_figure(cols, front, named, baselines)

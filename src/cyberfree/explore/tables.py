@@ -230,8 +230,8 @@ def _write(out: Path, tables: dict, marks: dict[str, tuple[float, float]], *,
            figures: bool) -> dict[str, Path]:
     """tables.json and its figure, the front with ``marks`` (label → (cost, KL)) on it;
     before design.json, which marks a complete set."""
-    from ..figures.common import save_figure
     from ..figures.tables import table_front_figure
+    from ..figures.writer import save_figure
     from ..io import write_json
 
     files = {"tables": write_json(out / TABLES_FILE, tables)}

@@ -1,19 +1,13 @@
 """Shared drawing: mode colours, policy maps, FSM graphs, Monte-Carlo trajectories.
 
 Pattern for every plot here: take result data and an optional ``ax``; draw; label; return
-the ``Figure``. Nothing simulates. Saving goes through :func:`save_figure` (atomic).
+the ``Figure``. Nothing simulates. Saving goes through :func:`~cyberfree.figures.writer.save_figure`
+(atomic).
 """
 
 from __future__ import annotations
 
-import os
-import pickle
-import signal
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
-from contextlib import contextmanager, suppress
-from contextvars import ContextVar
-from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import matplotlib
@@ -25,20 +19,12 @@ import networkx as nx  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.layout_engine import PlaceHolderLayoutEngine, TightLayoutEngine  # noqa: E402
-from matplotlib.transforms import Bbox  # noqa: E402
+from matplotlib.layout_engine import TightLayoutEngine  # noqa: E402
 
-from ..io import atomic_path  # noqa: E402
 from ..metrics import fsm_nodes, transition_counts  # noqa: E402
 from ..policies import Policy  # noqa: E402
 from ..scenario import Scenario  # noqa: E402
-from ..workers import ready_context  # noqa: E402
-
-#: σ0 light grey, σ1..σ6 distinct hues; used by every figure and by the hardware diagrams
-MODE_COLORS: dict[int, str] = {
-    0: "#d9d9d9", 1: "#1f77b4", 2: "#ff7f0e", 3: "#2ca02c",
-    4: "#d62728", 5: "#9467bd", 6: "#8c564b", 7: "#e377c2", 8: "#17becf", 9: "#bcbd22",
-}
+from .palette import MODE_COLORS  # noqa: E402
 
 
 def mode_cmap(n_modes: int) -> ListedColormap:
@@ -155,22 +141,6 @@ def _no_limits(_patch) -> None:
     """What an added patch does to the data limits within :func:`draw_fsm_edges`."""
 
 
-_SETTINGS: ContextVar[tuple[tuple[str, ...], int]] = ContextVar(
-    "figure_settings", default=(("png", "svg"), 130))
-
-
-@contextmanager
-def figure_formats(formats: Sequence[str], dpi: int = 130) -> Iterator[None]:
-    """Within the block, :func:`save_figure` writes ``formats`` at ``dpi`` unless told
-    otherwise (a smoke-test reproduction writes small PNGs only); with no formats,
-    :func:`save_plot` builds nothing and :func:`save_figure` only closes the figure."""
-    token = _SETTINGS.set((tuple(formats), int(dpi)))
-    try:
-        yield
-    finally:
-        _SETTINGS.reset(token)
-
-
 def plot_bars(ax, names: Sequence[str], values: Sequence[float | None], title: str,
               fmt: str, *, highlight_first: bool = False) -> None:
     """One bar per design with its value printed on top (rows c, e, f of the design figures);
@@ -206,140 +176,3 @@ def tight_layout(fig: Figure) -> Figure:
     return fig
 
 
-#: the background writer of :func:`figures_in_background` and the saves it has pending
-_WRITER: ContextVar[tuple[ProcessPoolExecutor, list[Future]] | None] = ContextVar(
-    "figure_writer", default=None)
-
-
-def _start_writer() -> None:
-    """The writer leaves Ctrl-C to the process that started it (which then stops it), and
-    runs at the lowest priority: it draws in the cycles the stages leave idle. At the same
-    priority it would take a core from a parallel kernel's threads, each of which then
-    waits for the descheduled one (the sensing-first search ran 2x slower so)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    with suppress(OSError, AttributeError):
-        os.nice(19)
-
-
-@contextmanager
-def figures_in_background(workers: int = 2, *,
-                          preload: Sequence[str] = ("cyberfree.figures",)) -> Iterator[None]:
-    """Within the block, :func:`save_figure` and :func:`save_plot` hand each figure to
-    ``workers`` processes, which draw and write it while the caller computes on; on leaving,
-    every figure is written (a failed write raises here). Drawing is most of a figure's
-    cost, and it is serial: with two workers the figures left when the caller is done are
-    drawn two at a time. ``preload``: the modules the plot functions live in, imported once
-    by the fork server the writers start from (:func:`~cyberfree.workers.ready_context`).
-    The writers import the caller's main module, as spawned processes do: a script calling
-    this needs ``if __name__ == "__main__":``."""
-    if workers < 1:
-        raise ValueError(f"workers must be at least 1; got {workers}")
-    pool = ProcessPoolExecutor(workers, mp_context=ready_context(preload),
-                               initializer=_start_writer)
-    pending: list[Future] = []
-    token = _WRITER.set((pool, pending))
-    try:
-        yield
-        for job in pending:
-            job.result()
-    finally:
-        _WRITER.reset(token)
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _tight_box(fig: Figure, dpi: float) -> Bbox:
-    """The box ``fig.savefig(..., dpi=dpi, bbox_inches="tight")`` crops to (padded, in
-    inches), laid out once: saved with it, a raster is the same file to the byte, and every
-    further format skips the layout pass savefig would run again for it. The extents are
-    measured without drawing (savefig draws first, without rendering, to the same box)
-    unless a layout engine has to place the axes first (``fig.tight_layout()`` leaves only
-    a placeholder, which places nothing)."""
-    old = fig.dpi
-    fig.dpi = dpi
-    try:
-        if not isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine | None):
-            fig.draw_without_rendering()
-        box = fig.get_tightbbox()
-    finally:
-        fig.dpi = old
-    pad = matplotlib.rcParams["savefig.pad_inches"]
-    return box.padded(pad, pad)
-
-
-def _write(fig, base: Path, formats: Sequence[str], dpi: int) -> list[Path]:
-    out = []
-    box = _tight_box(fig, dpi)
-    for fmt in formats:
-        target = base.with_suffix(f".{fmt}")
-        with atomic_path(target) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=dpi, bbox_inches=box)
-        out.append(target)
-    plt.close(fig)
-    return out
-
-
-def _write_pickled(blob: bytes, base: Path, formats: Sequence[str], dpi: int) -> list[Path]:
-    """The background writer's job: a pickled figure, unpickled, written."""
-    return _write(pickle.loads(blob), base, formats, dpi)
-
-
-def _plot_and_write(blob: bytes, base: Path, formats: Sequence[str], dpi: int) -> list[Path]:
-    """The background writer's job for :func:`save_plot`: build the figure, write it."""
-    plot, args, kwargs = pickle.loads(blob)
-    return _write(plot(*args, **kwargs), base, formats, dpi)
-
-
-def _targets(path: str | Path, formats: Sequence[str] | None, dpi: int | None
-             ) -> tuple[Path, tuple[str, ...], int]:
-    base = Path(path)
-    default_formats, default_dpi = _SETTINGS.get()
-    return (base, tuple(default_formats if formats is None else formats),
-            default_dpi if dpi is None else int(dpi))
-
-
-def _hand_over(job, blob_of, base: Path, formats: tuple[str, ...], dpi: int
-               ) -> list[Path] | None:
-    """Within :func:`figures_in_background`, submit ``job(blob_of(), ...)`` to the writer
-    and return the paths it will write; None (the caller draws) outside the block or when
-    ``blob_of`` cannot pickle what it holds."""
-    writer = _WRITER.get()
-    if writer is None:
-        return None
-    try:
-        blob = blob_of()
-    except (pickle.PicklingError, TypeError, AttributeError):
-        return None
-    pool, pending = writer
-    pending.append(pool.submit(job, blob, base, formats, dpi))
-    return [base.with_suffix(f".{fmt}") for fmt in formats]
-
-
-def save_figure(fig, path: str | Path, formats: Sequence[str] | None = None,
-                dpi: int | None = None) -> list[Path]:
-    """Write ``fig`` as ``path.<fmt>`` for each format (default PNG and SVG), atomically;
-    close it. Within :func:`figures_in_background` the files are there once the block ends."""
-    base, formats, dpi = _targets(path, formats, dpi)
-    if not formats:
-        plt.close(fig)
-        return []
-    handed = _hand_over(_write_pickled, lambda: pickle.dumps(fig), base, formats, dpi)
-    if handed is not None:
-        plt.close(fig)
-        return handed
-    return _write(fig, base, formats, dpi)
-
-
-def save_plot(path: str | Path, plot: Callable[..., Figure], /, *args: Any,
-              formats: Sequence[str] | None = None, dpi: int | None = None,
-              **kwargs: Any) -> list[Path]:
-    """:func:`save_figure` of ``plot(*args, **kwargs)``. Within
-    :func:`figures_in_background` the writer builds the figure as well as drawing it: only
-    ``plot`` (a module-level function) and its inputs cross, so the caller computes on."""
-    base, formats, dpi = _targets(path, formats, dpi)
-    if not formats:
-        return []
-    handed = _hand_over(_plot_and_write, lambda: pickle.dumps((plot, args, kwargs)), base,
-                        formats, dpi)
-    if handed is not None:
-        return handed
-    return _write(plot(*args, **kwargs), base, formats, dpi)

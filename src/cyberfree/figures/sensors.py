@@ -200,9 +200,12 @@ def sensor_library_figure(scn: Scenario, single: Sequence[Comparator], set_map: 
 
 
 def _figure_image(fig, dpi: int = 160) -> np.ndarray:
-    """A figure rendered to an RGBA array (to place a self-contained drawing in a panel)."""
+    """A figure rendered to an RGBA array (to place a self-contained drawing in a panel).
+    The PNG in between is stored uncompressed: the same pixels (PNG is lossless) without
+    deflating and inflating them (a third of the call)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight",
+                pil_kwargs={"compress_level": 0})
     buf.seek(0)
     return plt.imread(buf)
 

@@ -3,7 +3,9 @@
 The reading of the paper's hardware step: docs/method.md §9.
 
 Input is plain data (sensor names, occurring region codes, code -> mode table, actuator
-ids); nothing here depends on the rest of cyberfree.
+ids); nothing here depends on the rest of cyberfree but where it keeps computed covers and
+counts (:mod:`cyberfree.cache`) and the processes it can hand drawings to
+(:mod:`cyberfree.workers`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..workers import hand_over
 from ._files import write_text_atomic
 from .fabrication import GENETIC_LIBRARY, GeneticLibrary, fabrication_record
 from .logic import (
@@ -287,7 +290,10 @@ def export_design(
     it; with memory also ``flip_flops``) and the given ``metrics``; fabrication.json the
     genetic-flow record (:func:`fabrication_record`); design.nt the SBOL3 document
     (:func:`sbol_document`); the bench of a design with memory replays ``replay``.
-    Returns key -> path, keys as in ``EXPORT_FILES``.
+    Returns key -> path, keys as in ``EXPORT_FILES``. Within
+    :func:`~cyberfree.workers.in_background` (as in a reproduction) the diagrams and the
+    SBOL3 document are made by its processes (matplotlib, schemdraw and sbol3 are loaded
+    there, not here) and are there once the block ends.
     """
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
@@ -311,10 +317,18 @@ def export_design(
     write_text_atomic(paths["verilog_case"], to_verilog_case(design))
     write_text_atomic(paths["testbench"], testbench(design, replay=replay))
     write_text_atomic(paths["fabrication"], fab)
-    write_sbol(design, paths["sbol"], namespace)
-    from .diagrams import circuit_svg, decision_diagram_svg
-
-    decision_diagram_svg(design, paths["decision_diagram"], colors=colors)
-    circuit_svg(design, paths["circuit"], colors=colors)
+    if not hand_over(_drawn_and_described, design, paths, colors, namespace):
+        _drawn_and_described(design, paths, colors, namespace)
     write_text_atomic(paths["design"], text)  # last: its presence marks a complete export
     return paths
+
+
+def _drawn_and_described(design: LogicDesign, paths: Mapping[str, Path],
+                         colors: Mapping[int, str] | None, namespace: str) -> None:
+    """The exports drawn (decision diagram, circuit) or described (SBOL3) by libraries the
+    others need none of."""
+    from .diagrams import circuit_svg, decision_diagram_svg
+
+    write_sbol(design, paths["sbol"], namespace)
+    decision_diagram_svg(design, paths["decision_diagram"], colors=colors)
+    circuit_svg(design, paths["circuit"], colors=colors)

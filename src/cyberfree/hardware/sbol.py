@@ -14,12 +14,14 @@ import base64
 import hashlib
 import os
 from pathlib import Path
-
-import sbol3
+from typing import TYPE_CHECKING
 
 from ._files import write_text_atomic
 from .logic import LogicDesign
 from .verilog import to_verilog, to_verilog_case
+
+if TYPE_CHECKING:  # sbol3 (and its RDF stack) is imported where a document is made
+    import sbol3
 
 __all__ = ["DEFAULT_NAMESPACE", "sbol_document", "truth_table_csv", "write_sbol"]
 
@@ -48,6 +50,8 @@ def truth_table_csv(design: LogicDesign) -> str:
 
 def _attachment(ns: str, name: str, text: str, media: str, description: str
                 ) -> sbol3.Attachment:
+    import sbol3
+
     data = text.encode("utf-8")
     return sbol3.Attachment(
         f"{ns}/{name}", f"data:{media};base64,{base64.b64encode(data).decode('ascii')}",
@@ -62,6 +66,8 @@ def _sources(sensor: str) -> tuple[str, str] | None:
 
 
 def sbol_document(design: LogicDesign, namespace: str = DEFAULT_NAMESPACE) -> sbol3.Document:
+    import sbol3
+
     """The design as an SBOL3 document (see the module docstring for its structure)."""
     ns = namespace.rstrip("/")
     doc = sbol3.Document()
@@ -156,5 +162,7 @@ def sbol_document(design: LogicDesign, namespace: str = DEFAULT_NAMESPACE) -> sb
 def write_sbol(design: LogicDesign, path: str | os.PathLike[str],
                namespace: str = DEFAULT_NAMESPACE) -> Path:
     """Write the design's SBOL3 document as sorted N-Triples, atomically."""
+    import sbol3
+
     text = sbol_document(design, namespace).write_string(sbol3.SORTED_NTRIPLES)
     return write_text_atomic(path, text)

@@ -23,8 +23,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import networkx as nx
-
 from ..cache import cache_dir
 from ._files import write_text_atomic
 from .logic import LogicDesign
@@ -90,6 +88,8 @@ def logic_depth(netlist: dict[str, Any], module: str = "logic") -> int:
     """Longest path, in gates, from an input (or constant) to an output of a yosys JSON
     netlist (``write_json``): every cell is one gate, every wire free. Flip-flops cut the
     paths: a register's output is an input of the logic, its data pin an output."""
+    import networkx as nx
+
     graph = nx.DiGraph()
     for cell in netlist["modules"][module]["cells"].values():
         if _is_flip_flop(cell["type"]):

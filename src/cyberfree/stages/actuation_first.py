@@ -6,8 +6,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ..figures import save_plot
-from ..figures.actuation import plot_chattering, plot_iterates, plot_line_search_profile
+from ..figures.writer import save_plot
 from ..scenario import Scenario
 from ..synthesis.chattering import ChatteringResult, chattering_policy
 from ..synthesis.line_search import ActuationFirstResult, actuation_first, store_cached
@@ -46,11 +45,12 @@ def write_figures(scn: Scenario, result: ActuationFirstResult, chat: ChatteringR
     out: dict[str, list[Path]] = {}
     if result.profile is not None:
         out["fig3_line_search"] = save_plot(fig_dir / FIGURES["fig3_line_search"],
-                                            plot_line_search_profile, scn, result.profile)
-    out["fig4_chattering"] = save_plot(fig_dir / FIGURES["fig4_chattering"], plot_chattering,
-                                       scn, chat)
+                                            "actuation.plot_line_search_profile", scn,
+                                            result.profile)
+    out["fig4_chattering"] = save_plot(fig_dir / FIGURES["fig4_chattering"],
+                                       "actuation.plot_chattering", scn, chat)
     out["fig5_actuation_first"] = save_plot(fig_dir / FIGURES["fig5_actuation_first"],
-                                            plot_iterates, scn, result)
+                                            "actuation.plot_iterates", scn, result)
     return out
 
 

@@ -49,7 +49,7 @@ def run_stage(scn: Scenario, actuation_first: Policy, projections: Mapping[str, 
               ) -> tuple[dict, dict[str, list[Path]]]:
     """Robustness curves (diffusion; sensor noise for the sensed designs) and single
     failures of the paper's designs, over ``n`` seeded starts (default the scenario's)."""
-    from ..figures import save_plot
+    from ..figures.writer import save_plot
 
     designs = paper_designs(scn, actuation_first, projections)
     n = scn.montecarlo.n_eval if n is None else n

@@ -228,12 +228,7 @@ def _label(subset: Sequence[int], n_sources: int) -> str:
 def write_figures(scn: Scenario, result: SensingFirstResult, fig_dir: str | Path
                   ) -> dict[str, list[Path]]:
     """Fig. 12, 13 and 14 as PNG + SVG in ``fig_dir``; file stem -> written paths."""
-    from ..figures import save_plot
-    from ..figures.sensing import (
-        sensing_designs_figure,
-        sensing_regions_figure,
-        source_locations_figure,
-    )
+    from ..figures.writer import save_plot
 
     fig_dir = Path(fig_dir)
     syn = result.synthesis
@@ -241,15 +236,17 @@ def write_figures(scn: Scenario, result: SensingFirstResult, fig_dir: str | Path
     first = projections[0] if projections else None
     out: dict[str, list[Path]] = {}
     out[FIGURES["fig12"]] = save_plot(
-        fig_dir / FIGURES["fig12"], sensing_regions_figure, scn, syn.regions, syn.locations,
-        None if first is None else first.table,
+        fig_dir / FIGURES["fig12"], "sensing.sensing_regions_figure", scn, syn.regions,
+        dict(syn.locations), None if first is None else dict(first.table),
         projection_name="" if first is None else _label(first.subset, scn.n_sources))
-    out[FIGURES["fig13"]] = save_plot(fig_dir / FIGURES["fig13"], source_locations_figure, scn,
+    out[FIGURES["fig13"]] = save_plot(fig_dir / FIGURES["fig13"],
+                                      "sensing.source_locations_figure", scn,
                                       [p.subset for p in projections])
     designs = [(_label(p.subset, scn.n_sources), p.policy, p.table, p.evaluation)
                for p in projections]
-    out[FIGURES["fig14"]] = save_plot(fig_dir / FIGURES["fig14"], sensing_designs_figure, scn,
-                                      syn.regions, syn.policy, result.evaluation, designs)
+    out[FIGURES["fig14"]] = save_plot(fig_dir / FIGURES["fig14"],
+                                      "sensing.sensing_designs_figure", scn, syn.regions,
+                                      syn.policy, result.evaluation, designs)
     return out
 
 

@@ -445,8 +445,8 @@ def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True,
 
     Returns key → written path (``design.json`` is written last: it marks a complete set).
     """
-    from ..figures import MODE_COLORS, save_plot
-    from ..figures.sensors import design_figure
+    from ..figures.palette import MODE_COLORS
+    from ..figures.writer import save_plot
     from ..hardware import export_design
     from ..io import write_json
 
@@ -466,7 +466,7 @@ def write_design(design: SensorDesign, out: str | Path, *, figures: bool = True,
     paths: dict[str, Path] = {}
     paths[kind] = write_json(out / f"{kind}.json", record)
     if figures:
-        for p in save_plot(out / "design", design_figure, design.scenario, design.name,
+        for p in save_plot(out / "design", "sensors.design_figure", design.scenario, design.name,
                            design.region_map, design.region_modes, logic=design.logic,
                            summary=_caption(design)):
             paths[f"figure_{p.suffix[1:]}"] = p
@@ -521,8 +521,7 @@ def run_stage(scn: Scenario, reference_policy: Policy | None, fig_dir: Path, hw_
     9, 10, 11 into ``fig_dir``. Returns ``(metrics["sensors"], metrics["projections"],
     figures)``; paths inside the metrics are relative to ``hw_dir.parent``.
     """
-    from ..figures import save_plot
-    from ..figures.sensors import design_figure, designs_figure, sensor_library_figure
+    from ..figures.writer import save_plot
 
     fig_dir, hw_dir = Path(fig_dir), Path(hw_dir)
     root = hw_dir.parent
@@ -565,18 +564,20 @@ def run_stage(scn: Scenario, reference_policy: Policy | None, fig_dir: Path, hw_
     figures: dict[str, list[Path]] = {}
     med, high = parse_sensors("medium", scn), parse_sensors("high", scn)
     figures[FIGURES["fig7"]] = save_plot(
-        fig_dir / FIGURES["fig7"], sensor_library_figure, scn, med, region_map(scn, med),
+        fig_dir / FIGURES["fig7"], "sensors.sensor_library_figure", scn, med,
+        region_map(scn, med),
         region_map(scn, high), equivalence_classes(scn))
     for key, name in (("fig9", "low"), ("fig10", "high"), ("medium", "medium")):
         if name not in designs:
             continue
         d = designs[name]
         stem = FIGURES[key]
-        figures[stem] = save_plot(fig_dir / stem, design_figure, scn, name, d.region_map,
-                                  d.table, logic=d.logic, summary=_caption(d))
+        figures[stem] = save_plot(fig_dir / stem, "sensors.design_figure", scn, name,
+                                  d.region_map, d.table, logic=d.logic, summary=_caption(d))
     cols = [("reference", reference_policy, ref_ev)] + [
         (n, designs[n].policy, designs[n].evaluation) for n in ("high", "medium", "low")
         if n in designs]
-    figures[FIGURES["fig11"]] = save_plot(fig_dir / FIGURES["fig11"], designs_figure, scn, cols)
+    figures[FIGURES["fig11"]] = save_plot(fig_dir / FIGURES["fig11"], "sensors.designs_figure",
+                                          scn, cols)
     summary["seconds"] = {"designs": t1 - t0, "figures": time.perf_counter() - t1}
     return summary, projections, figures

@@ -11,12 +11,16 @@ server's (one kernel thread per worker, say) gets spawned workers instead.
 
 from __future__ import annotations
 
+import itertools
+import math
 import multiprocessing
 import os
 import pickle
+import queue
+import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
-from contextlib import contextmanager
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager, suppress
 from contextvars import ContextVar
 from multiprocessing import forkserver
 from multiprocessing.context import BaseContext
@@ -68,9 +72,52 @@ def ready_context(preload: Sequence[str], env: Mapping[str, str] | None = None
     return ctx
 
 
-#: the processes of :func:`in_background` and the jobs handed to them
-_BACKGROUND: ContextVar[tuple[ProcessPoolExecutor, list[Future]] | None] = ContextVar(
-    "background", default=None)
+class _Background:
+    """The processes of an :func:`in_background` block, the jobs waiting for them
+    (heaviest first, then in the order handed over) and the first failure."""
+
+    def __init__(self, workers: int, preload: Sequence[str],
+                 initializer: Callable[[], None] | None) -> None:
+        self.pool = ProcessPoolExecutor(workers, mp_context=ready_context(preload),
+                                        initializer=initializer)
+        self.waiting: queue.PriorityQueue[tuple[float, int, bytes | None]] = (
+            queue.PriorityQueue())
+        self.order = itertools.count()
+        self.failures: list[BaseException] = []
+        # one feeder a process: each hands the heaviest waiting job to the pool when its
+        # last one is done, so a job handed over late but heavy is not drawn last
+        self.feeders = [threading.Thread(target=self._feed, daemon=True)
+                        for _ in range(workers)]
+        for feeder in self.feeders:
+            feeder.start()
+
+    def put(self, blob: bytes, weight: float) -> None:
+        self.waiting.put((-float(weight), next(self.order), blob))
+
+    def _feed(self) -> None:
+        while (blob := self.waiting.get()[2]) is not None:
+            try:
+                self.pool.submit(_run_pickled, blob).result()
+            except BaseException as exc:  # noqa: BLE001 -- raised by close()
+                self.failures.append(exc)
+
+    def close(self, finish: bool) -> None:
+        """Run every waiting job (``finish``) or drop them; stop the processes."""
+        if not finish:
+            with suppress(queue.Empty):
+                while True:
+                    self.waiting.get_nowait()
+        for _ in self.feeders:
+            self.waiting.put((math.inf, next(self.order), None))
+        for feeder in self.feeders:
+            feeder.join()
+        self.pool.shutdown(wait=True, cancel_futures=True)
+        if finish and self.failures:
+            raise self.failures[0]
+
+
+#: the :class:`_Background` of the innermost :func:`in_background` block
+_BACKGROUND: ContextVar[_Background | None] = ContextVar("background", default=None)
 
 
 @contextmanager
@@ -78,28 +125,29 @@ def in_background(workers: int, preload: Sequence[str],
                   initializer: Callable[[], None] | None = None) -> Iterator[None]:
     """Within the block, :func:`hand_over` gives jobs to ``workers`` processes started from
     the fork server (importing ``preload``, :func:`ready_context`), which run them while
-    the caller goes on; on leaving, every job has run (a failed one raises here). The
-    processes import the caller's main module, as spawned ones do: a script needs
-    ``if __name__ == "__main__":``."""
+    the caller goes on, the heaviest waiting job first; on leaving, every job has run (a
+    failed one raises here). The processes import the caller's main module, as spawned
+    ones do: a script needs ``if __name__ == "__main__":``."""
     if workers < 1:
         raise ValueError(f"workers must be at least 1; got {workers}")
-    pool = ProcessPoolExecutor(workers, mp_context=ready_context(preload),
-                               initializer=initializer)
-    pending: list[Future] = []
-    token = _BACKGROUND.set((pool, pending))
+    background = _Background(workers, preload, initializer)
+    token = _BACKGROUND.set(background)
+    finish = False
     try:
         yield
-        for job in pending:
-            job.result()
+        finish = True
     finally:
         _BACKGROUND.reset(token)
-        pool.shutdown(wait=True, cancel_futures=True)
+        background.close(finish)
 
 
-def hand_over(job: Callable[..., Any], /, *args: Any) -> bool:
+def hand_over(job: Callable[..., Any], /, *args: Any, weight: float = 1.0) -> bool:
     """Give ``job(*args)`` to the processes of the enclosing :func:`in_background` block;
     False (the caller runs it) outside one, or when ``job`` and ``args`` do not pickle
-    (they are pickled here, so that is known now rather than when the block ends)."""
+    (they are pickled here, so that is known now rather than when the block ends).
+    ``weight``: the job's cost relative to others (about its seconds of CPU): waiting jobs
+    run heaviest first, so the block ends on light ones rather than one process alone on
+    a heavy job handed over late."""
     background = _BACKGROUND.get()
     if background is None:
         return False
@@ -107,8 +155,7 @@ def hand_over(job: Callable[..., Any], /, *args: Any) -> bool:
         blob = pickle.dumps((job, args))
     except (pickle.PicklingError, TypeError, AttributeError):
         return False
-    pool, pending = background
-    pending.append(pool.submit(_run_pickled, blob))
+    background.put(blob, weight)
     return True
 
 

@@ -135,16 +135,18 @@ def _targets(path: str | Path, formats: Sequence[str] | None, dpi: int | None
 
 
 def save_figure(fig: Figure, path: str | Path, formats: Sequence[str] | None = None,
-                dpi: int | None = None) -> list[Path]:
+                dpi: int | None = None, *, weight: float = 1.0) -> list[Path]:
     """Write ``fig`` as ``path.<fmt>`` for each format (default PNG and SVG), atomically;
-    close it. Within :func:`figures_in_background` the files are there once the block ends."""
+    close it. Within :func:`figures_in_background` the files are there once the block ends;
+    ``weight``, about the seconds it takes to draw: the writers draw the heaviest waiting
+    figure first (:func:`~cyberfree.workers.hand_over`)."""
     import matplotlib.pyplot as plt
 
     base, formats, dpi = _targets(path, formats, dpi)
     if not formats:
         plt.close(fig)
         return []
-    if hand_over(_write, fig, base, formats, dpi):
+    if hand_over(_write, fig, base, formats, dpi, weight=weight):
         plt.close(fig)
         return [base.with_suffix(f".{fmt}") for fmt in formats]
     return _write(fig, base, formats, dpi)
@@ -152,7 +154,7 @@ def save_figure(fig: Figure, path: str | Path, formats: Sequence[str] | None = N
 
 def save_plot(path: str | Path, plot: Plot, /, *args: Any,
               formats: Sequence[str] | None = None, dpi: int | None = None,
-              **kwargs: Any) -> list[Path]:
+              weight: float = 1.0, **kwargs: Any) -> list[Path]:
     """:func:`save_figure` of ``plot(*args, **kwargs)``; ``plot`` is a module-level function
     or its name under ``cyberfree.figures`` (``"sensors.design_figure"``, imported where the
     figure is drawn). Within :func:`figures_in_background` the writer builds the figure as
@@ -161,6 +163,6 @@ def save_plot(path: str | Path, plot: Plot, /, *args: Any,
     base, formats, dpi = _targets(path, formats, dpi)
     if not formats:
         return []
-    if hand_over(_plot_and_write, plot, args, kwargs, base, formats, dpi):
+    if hand_over(_plot_and_write, plot, args, kwargs, base, formats, dpi, weight=weight):
         return [base.with_suffix(f".{fmt}") for fmt in formats]
     return _plot_and_write(plot, args, kwargs, base, formats, dpi)

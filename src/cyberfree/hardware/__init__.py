@@ -317,7 +317,7 @@ def export_design(
     write_text_atomic(paths["verilog_case"], to_verilog_case(design))
     write_text_atomic(paths["testbench"], testbench(design, replay=replay))
     write_text_atomic(paths["fabrication"], fab)
-    if not hand_over(_drawn_and_described, design, paths, colors, namespace):
+    if not hand_over(_drawn_and_described, design, paths, colors, namespace, weight=0.5):
         _drawn_and_described(design, paths, colors, namespace)
     write_text_atomic(paths["design"], text)  # last: its presence marks a complete export
     return paths

@@ -46,11 +46,12 @@ def write_figures(scn: Scenario, result: ActuationFirstResult, chat: ChatteringR
     if result.profile is not None:
         out["fig3_line_search"] = save_plot(fig_dir / FIGURES["fig3_line_search"],
                                             "actuation.plot_line_search_profile", scn,
-                                            result.profile)
+                                            result.profile, weight=2.0)
     out["fig4_chattering"] = save_plot(fig_dir / FIGURES["fig4_chattering"],
                                        "actuation.plot_chattering", scn, chat)
     out["fig5_actuation_first"] = save_plot(fig_dir / FIGURES["fig5_actuation_first"],
-                                            "actuation.plot_iterates", scn, result)
+                                            "actuation.plot_iterates", scn, result,
+                                            weight=4.5)
     return out
 
 

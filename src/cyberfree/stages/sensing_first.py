@@ -246,7 +246,7 @@ def write_figures(scn: Scenario, result: SensingFirstResult, fig_dir: str | Path
                for p in projections]
     out[FIGURES["fig14"]] = save_plot(fig_dir / FIGURES["fig14"],
                                       "sensing.sensing_designs_figure", scn, syn.regions,
-                                      syn.policy, result.evaluation, designs)
+                                      syn.policy, result.evaluation, designs, weight=3.5)
     return out
 
 

@@ -573,11 +573,12 @@ def run_stage(scn: Scenario, reference_policy: Policy | None, fig_dir: Path, hw_
         d = designs[name]
         stem = FIGURES[key]
         figures[stem] = save_plot(fig_dir / stem, "sensors.design_figure", scn, name,
-                                  d.region_map, d.table, logic=d.logic, summary=_caption(d))
+                                  d.region_map, d.table, logic=d.logic, summary=_caption(d),
+                                  weight=1 + d.projection.n_regions / 16)  # circuit grows
     cols = [("reference", reference_policy, ref_ev)] + [
         (n, designs[n].policy, designs[n].evaluation) for n in ("high", "medium", "low")
         if n in designs]
     figures[FIGURES["fig11"]] = save_plot(fig_dir / FIGURES["fig11"], "sensors.designs_figure",
-                                          scn, cols)
+                                          scn, cols, weight=3.0)
     summary["seconds"] = {"designs": t1 - t0, "figures": time.perf_counter() - t1}
     return summary, projections, figures

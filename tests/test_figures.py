@@ -175,3 +175,19 @@ def test_fsm_edges_draw_as_networkx_draws_them():
     theirs = png(lambda ax: nx.draw_networkx_edges(g, layout, ax=ax, width=0.6, alpha=0.5,
                                                    arrowsize=6, edge_color="#444444"))
     assert ours == theirs
+
+
+def test_every_plot_the_package_names_is_a_plot_function():
+    """The stages name their plots (``save_plot(path, "sensors.design_figure", ...)``); each
+    name resolves to a function under cyberfree.figures."""
+    from pathlib import Path
+
+    from cyberfree.figures.writer import plot_function
+
+    src = Path(cf.__file__).parent
+    pattern = re.compile(r'save_plot\(\s*[^,()]+(?:\([^()]*\))?[^,()]*,\s*"([a-z_]+\.[a-z_]+)"')
+    names = {m.group(1) for f in src.rglob("*.py")
+             for m in pattern.finditer(f.read_text(encoding="utf-8"))}
+    assert len(names) >= 11, names
+    for name in sorted(names):
+        assert callable(plot_function(name)), name

@@ -319,7 +319,8 @@ def export_design(
     write_text_atomic(paths["fabrication"], fab)
     if not hand_over(_drawn_and_described, design, paths, colors, namespace, weight=0.5):
         _drawn_and_described(design, paths, colors, namespace)
-    write_text_atomic(paths["design"], text)  # last: its presence marks a complete export
+    # last: its presence marks a complete export (in a background block, once it ends)
+    write_text_atomic(paths["design"], text)
     return paths
 
 

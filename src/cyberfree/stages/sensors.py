@@ -565,8 +565,7 @@ def run_stage(scn: Scenario, reference_policy: Policy | None, fig_dir: Path, hw_
     med, high = parse_sensors("medium", scn), parse_sensors("high", scn)
     figures[FIGURES["fig7"]] = save_plot(
         fig_dir / FIGURES["fig7"], "sensors.sensor_library_figure", scn, med,
-        region_map(scn, med),
-        region_map(scn, high), equivalence_classes(scn))
+        region_map(scn, med), region_map(scn, high), equivalence_classes(scn))
     for key, name in (("fig9", "low"), ("fig10", "high"), ("medium", "medium")):
         if name not in designs:
             continue

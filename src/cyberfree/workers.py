@@ -110,8 +110,8 @@ class _Background:
         for _ in self.feeders:
             self.waiting.put((math.inf, next(self.order), None))
         for feeder in self.feeders:
-            feeder.join()
-        self.pool.shutdown(wait=True, cancel_futures=True)
+            feeder.join()  # each waits for the job it handed over: none is left pending
+        self.pool.shutdown(wait=True)
         if finish and self.failures:
             raise self.failures[0]
 
